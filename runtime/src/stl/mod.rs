@@ -1,0 +1,1 @@
+//! Signal Temporal Logic: formulas, signal maps, robustness and its gradient.

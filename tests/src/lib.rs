@@ -1,0 +1,2 @@
+//! Cross-crate integration tests for tfstl live in `tests/tests/`; this library holds their
+//! shared helpers.
