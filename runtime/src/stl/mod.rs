@@ -6,9 +6,11 @@
 
 mod formula;
 mod signals;
+mod template;
 
 pub use formula::{Cmp, Formula, FormulaError, Interval, Node, NodeId};
 pub use signals::{MAX_STATE, NAME_LEN, SignalError, SignalMap, SignalSet};
+pub use template::{EnvTerm, MapField, SignalTemplate};
 mod eval;
 
 pub use eval::{Mode, Signals, Step, StlError, Workspace, workspace_floats, workspace_indices};
