@@ -1,6 +1,13 @@
-//! Robustness evaluation and its gradient (API surface; the engine fills the bodies).
+//! Robustness evaluation and its gradient: the public entry points, argument checks and the
+//! caller-owned workspace. The algorithms live in `forward`, `window`, `until`, `chain` and
+//! `backward`; the semantics are documented on [`crate::stl`].
 
+use super::algebra::{Exact, Smooth};
+use super::backward::backward;
+use super::chain::walk;
 use super::formula::{Formula, FormulaError, NodeId};
+use super::forward::forward;
+use super::until::{BACKWARD_ROWS, FORWARD_ROWS};
 use core::fmt;
 
 /// How min and max are computed.
@@ -73,6 +80,8 @@ pub enum StlError {
     BadTemperature,
     /// A signal sample is NaN.
     NanSignal,
+    /// The output buffer of [`Formula::explain`] is shorter than the chain.
+    OutputTooSmall,
 }
 
 impl fmt::Display for StlError {
@@ -84,6 +93,7 @@ impl fmt::Display for StlError {
             StlError::WorkspaceTooSmall => f.write_str("STL workspace too small"),
             StlError::BadTemperature => f.write_str("smooth temperature must be finite and > 0"),
             StlError::NanSignal => f.write_str("a signal sample is NaN"),
+            StlError::OutputTooSmall => f.write_str("explain output buffer too short"),
         }
     }
 }
@@ -105,77 +115,243 @@ pub struct Step {
     pub t: u32,
 }
 
-/// `f32` workspace elements needed for a formula of `nodes` nodes on `n` samples.
+/// Rows of `n` floats of algorithm scratch that every evaluation needs beside the traces.
+const SCRATCH_ROWS: usize = BACKWARD_ROWS;
+
+/// `f32` workspace elements that suffice for every evaluation of a formula of `nodes` nodes on
+/// `n` samples: `(2 · nodes + 6) · n` (node traces, their adjoints, algorithm scratch).
+/// [`Formula::robustness`], [`Formula::trace`], [`Formula::explain`] and the exact-mode
+/// [`Formula::gradient`] need only `(nodes + 3) · n`.
 pub const fn workspace_floats(nodes: usize, n: usize) -> usize {
-    todo_len(nodes, n)
+    nodes
+        .saturating_mul(2)
+        .saturating_add(SCRATCH_ROWS)
+        .saturating_mul(n)
 }
 
-/// `u32` workspace elements needed for a formula of `nodes` nodes on `n` samples.
+/// `u32` workspace elements needed for a formula of `nodes` nodes on `n` samples. The current
+/// algorithms need none (this returns 0, so an empty slice will do); size with this function so
+/// callers keep working if a future algorithm needs some.
 pub const fn workspace_indices(nodes: usize, n: usize) -> usize {
-    todo_len(nodes, n)
+    let _ = (nodes, n);
+    0
 }
 
-const fn todo_len(nodes: usize, n: usize) -> usize {
-    nodes * n
-}
-
-/// Caller-owned scratch for one evaluation.
+/// Caller-owned scratch for one evaluation (sizes from [`workspace_floats`],
+/// [`workspace_indices`]); see also [`StlScratch`] for a fixed-size owned one.
 pub struct Workspace<'a> {
-    #[allow(dead_code)]
-    floats: &'a mut [f32],
+    main: &'a mut [f32],
+    // Scratch rows kept apart from the traces (only for `StlScratch`); empty otherwise.
+    extra: &'a mut [f32],
+    // Reserved: no algorithm needs indices yet.
     #[allow(dead_code)]
     indices: &'a mut [u32],
+}
+
+/// The workspace split for one evaluation.
+struct Parts<'w> {
+    traces: &'w mut [f32],
+    adj: &'w mut [f32],
+    scratch: &'w mut [f32],
 }
 
 impl<'a> Workspace<'a> {
     /// Wraps caller-owned buffers (sizes from [`workspace_floats`], [`workspace_indices`]).
     pub fn new(floats: &'a mut [f32], indices: &'a mut [u32]) -> Self {
-        Workspace { floats, indices }
+        Workspace {
+            main: floats,
+            extra: Default::default(),
+            indices,
+        }
+    }
+
+    /// Traces (`nodes · n`), adjoints (`nodes · n` when `adjoints`, else empty) and scratch.
+    fn parts(&mut self, nodes: usize, n: usize, adjoints: bool) -> Result<Parts<'_>, StlError> {
+        let too_small = StlError::WorkspaceTooSmall;
+        let t = nodes.checked_mul(n).ok_or(too_small)?;
+        let a = if adjoints { t } else { 0 };
+        let rows = if adjoints {
+            BACKWARD_ROWS
+        } else {
+            FORWARD_ROWS
+        };
+        let s = rows * n;
+        let (head, scratch) = if self.main.len() >= t + a + s {
+            self.main.split_at_mut(t + a)
+        } else if self.main.len() >= t + a && self.extra.len() >= s {
+            (&mut self.main[..], &mut self.extra[..])
+        } else {
+            return Err(too_small);
+        };
+        let (traces, rest) = head.split_at_mut(t);
+        Ok(Parts {
+            traces,
+            adj: &mut rest[..a],
+            scratch: &mut scratch[..s],
+        })
+    }
+}
+
+/// An owned workspace for any formula of at most `CAP` nodes on at most `N` samples, with a
+/// `const` constructor so firmware can place it in a `static`.
+///
+/// ```
+/// use tfstl::stl::{Cmp, Formula, Interval, Mode, Signals, StlScratch};
+/// static mut _SCRATCH: StlScratch<8, 64> = StlScratch::new(); // placeable in a static
+/// let mut f = Formula::<8>::new();
+/// let p = f.pred(0, Cmp::Gt, 0.5)?;
+/// f.eventually(Interval::ALL, p)?;
+/// let mut scratch = StlScratch::<8, 64>::new();
+/// let x = [0.0, 1.0, 0.25];
+/// let rho = f.robustness(Signals::new(&x, 3)?, Mode::Exact, &mut scratch.workspace())?;
+/// assert_eq!(rho, 0.5);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub struct StlScratch<const CAP: usize, const N: usize> {
+    traces: [[[f32; N]; CAP]; 2],
+    rows: [[f32; N]; SCRATCH_ROWS],
+}
+
+impl<const CAP: usize, const N: usize> StlScratch<CAP, N> {
+    /// A zeroed scratch.
+    pub const fn new() -> Self {
+        StlScratch {
+            traces: [[[0.0; N]; CAP]; 2],
+            rows: [[0.0; N]; SCRATCH_ROWS],
+        }
+    }
+
+    /// A workspace over this scratch.
+    pub fn workspace(&mut self) -> Workspace<'_> {
+        Workspace {
+            main: self.traces.as_flattened_mut().as_flattened_mut(),
+            extra: self.rows.as_flattened_mut(),
+            indices: Default::default(),
+        }
+    }
+}
+
+impl<const CAP: usize, const N: usize> Default for StlScratch<CAP, N> {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
 impl<const CAP: usize> Formula<CAP> {
+    /// Checks the formula, the signals and the mode; returns `(nodes, n)`.
+    fn prepare(&self, s: &Signals<'_>, mode: Mode) -> Result<(usize, usize), StlError> {
+        self.check()?;
+        if self.max_signal().is_some_and(|m| m as usize >= s.count()) {
+            return Err(StlError::SignalOutOfRange);
+        }
+        if let Mode::Smooth { beta } = mode {
+            Smooth::new(beta).ok_or(StlError::BadTemperature)?;
+        }
+        if u32::try_from(s.len()).is_err() {
+            return Err(StlError::LengthMismatch);
+        }
+        Ok((self.len(), s.len()))
+    }
+
+    /// Runs the forward pass into `traces`.
+    fn run(
+        &self,
+        s: Signals<'_>,
+        mode: Mode,
+        traces: &mut [f32],
+        scratch: &mut [f32],
+    ) -> Result<(), StlError> {
+        match mode {
+            Mode::Exact => forward(self.nodes(), Exact, s, traces, scratch),
+            Mode::Smooth { beta } => {
+                let sm = Smooth::new(beta).ok_or(StlError::BadTemperature)?;
+                forward(self.nodes(), sm, s, traces, scratch)
+            }
+        }
+    }
+
     /// ρ(0).
     pub fn robustness(
         &self,
-        _s: Signals<'_>,
-        _mode: Mode,
-        _ws: &mut Workspace<'_>,
+        s: Signals<'_>,
+        mode: Mode,
+        ws: &mut Workspace<'_>,
     ) -> Result<f32, StlError> {
-        todo!()
+        let (nodes, n) = self.prepare(&s, mode)?;
+        let p = ws.parts(nodes, n, false)?;
+        self.run(s, mode, p.traces, p.scratch)?;
+        Ok(p.traces[(nodes - 1) * n])
     }
 
     /// ρ(t) for t = 0..n−1 into `out` (length n).
     pub fn trace(
         &self,
-        _s: Signals<'_>,
-        _mode: Mode,
-        _ws: &mut Workspace<'_>,
-        _out: &mut [f32],
+        s: Signals<'_>,
+        mode: Mode,
+        ws: &mut Workspace<'_>,
+        out: &mut [f32],
     ) -> Result<(), StlError> {
-        todo!()
+        let (nodes, n) = self.prepare(&s, mode)?;
+        if out.len() != n {
+            return Err(StlError::LengthMismatch);
+        }
+        let p = ws.parts(nodes, n, false)?;
+        self.run(s, mode, p.traces, p.scratch)?;
+        out.copy_from_slice(&p.traces[(nodes - 1) * n..]);
+        Ok(())
     }
 
     /// ρ(0), and ∂ρ(0)/∂(every sample) into `grad` (same layout and length as the signals;
-    /// overwritten).
+    /// overwritten). Exact mode gives the "first wins" subgradient (`±1` at the one sample that
+    /// decides ρ(0), or all zeros when an empty window does); smooth mode the analytic gradient.
     pub fn gradient(
         &self,
-        _s: Signals<'_>,
-        _mode: Mode,
-        _ws: &mut Workspace<'_>,
-        _grad: &mut [f32],
+        s: Signals<'_>,
+        mode: Mode,
+        ws: &mut Workspace<'_>,
+        grad: &mut [f32],
     ) -> Result<f32, StlError> {
-        todo!()
+        let (nodes, n) = self.prepare(&s, mode)?;
+        if grad.len() != s.data().len() {
+            return Err(StlError::LengthMismatch);
+        }
+        let smooth = match mode {
+            Mode::Exact => None,
+            Mode::Smooth { beta } => Some(Smooth::new(beta).ok_or(StlError::BadTemperature)?),
+        };
+        let p = ws.parts(nodes, n, smooth.is_some())?;
+        self.run(s, mode, p.traces, p.scratch)?;
+        let rho = p.traces[(nodes - 1) * n];
+        match smooth {
+            Some(sm) => backward(self.nodes(), sm, n, p.traces, p.adj, grad, p.scratch)?,
+            None => {
+                grad.fill(0.0);
+                if let Some((i, sign)) = walk(self.nodes(), p.traces, n, |_| Ok(()))? {
+                    grad[i] = sign;
+                }
+            }
+        }
+        Ok(rho)
     }
 
-    /// The exact-mode chain deciding ρ(0), root first, into `out`; returns its length. The
-    /// last step is a predicate at a sample, unless an empty window decided ρ(0).
+    /// The exact-mode chain deciding ρ(0), root first, into `out`; returns its length (at most
+    /// [`Formula::depth`]). The last step is a predicate at a sample, unless an empty window
+    /// decided ρ(0); then it is that temporal node.
     pub fn explain(
         &self,
-        _s: Signals<'_>,
-        _ws: &mut Workspace<'_>,
-        _out: &mut [Step],
+        s: Signals<'_>,
+        ws: &mut Workspace<'_>,
+        out: &mut [Step],
     ) -> Result<usize, StlError> {
-        todo!()
+        let (nodes, n) = self.prepare(&s, Mode::Exact)?;
+        let p = ws.parts(nodes, n, false)?;
+        self.run(s, Mode::Exact, p.traces, p.scratch)?;
+        let mut len = 0;
+        walk(self.nodes(), p.traces, n, |step| {
+            *out.get_mut(len).ok_or(StlError::OutputTooSmall)? = step;
+            len += 1;
+            Ok(())
+        })?;
+        Ok(len)
     }
 }
