@@ -15,4 +15,6 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod encoder;
+pub mod nn;
 pub mod stl;

@@ -1,0 +1,91 @@
+//! Fixed-order `f32` kernels shared by the layers.
+//!
+//! Every result depends only on the inputs, never on the target: element-wise kernels run over
+//! outputs in index order with one accumulation per input (the host vectorises them across
+//! outputs without changing any lane's order of operations), and reductions use [`LANES`]
+//! explicit partial sums combined in a fixed tree. No fused multiply-add is ever used.
+
+/// Number of partial sums in [`dot`].
+pub const LANES: usize = 8;
+
+/// `y[o] += a · x[o]` for every `o` (`y` and `x` of equal length).
+#[inline]
+pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
+    debug_assert_eq!(y.len(), x.len());
+    for (yo, &xo) in y.iter_mut().zip(x) {
+        *yo += a * xo;
+    }
+}
+
+/// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
+///
+/// `w` is input-major: row `i` holds the weights from input `i` to every output.
+#[inline]
+pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
+    debug_assert_eq!(w.len(), x.len() * y.len());
+    if y.is_empty() {
+        return;
+    }
+    let n = y.len();
+    for (row, &xi) in w.chunks_exact(n).zip(x) {
+        axpy(y, xi, row);
+    }
+}
+
+/// `dx[i] = Σ_o w[i·n + o] · dy[o]`, `n = dy.len()` (the transpose of [`gemv_acc`]; overwrites
+/// `dx`). Each sum is a [`dot`].
+#[inline]
+pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
+    debug_assert_eq!(w.len(), dx.len() * dy.len());
+    if dy.is_empty() {
+        dx.fill(0.0);
+        return;
+    }
+    for (d, row) in dx.iter_mut().zip(w.chunks_exact(dy.len())) {
+        *d = dot(row, dy);
+    }
+}
+
+/// Rank-one update `w[i·n + o] += x[i] · dy[o]`, `n = dy.len()` (weight gradient of a dense
+/// layer).
+#[inline]
+pub fn ger_acc(w: &mut [f32], x: &[f32], dy: &[f32]) {
+    debug_assert_eq!(w.len(), x.len() * dy.len());
+    if dy.is_empty() {
+        return;
+    }
+    for (row, &xi) in w.chunks_exact_mut(dy.len()).zip(x) {
+        axpy(row, xi, dy);
+    }
+}
+
+/// `y[o] += x[o]` for every `o`.
+#[inline]
+pub fn add_assign(y: &mut [f32], x: &[f32]) {
+    debug_assert_eq!(y.len(), x.len());
+    for (yo, &xo) in y.iter_mut().zip(x) {
+        *yo += xo;
+    }
+}
+
+/// `Σ_k a[k] · b[k]` in a fixed order: lane `l` of [`LANES`] partial sums takes the products
+/// with `k ≡ l (mod LANES)` in index order; the lanes are combined as
+/// `((s0+s4)+(s2+s6)) + ((s1+s5)+(s3+s7))`; the tail beyond the last full chunk is then added
+/// in index order. Identical code on every target, so identical bits.
+#[inline]
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    let (ca, ra) = a.as_chunks::<LANES>();
+    let (cb, rb) = b.as_chunks::<LANES>();
+    let mut s = [0.0f32; LANES];
+    for (xa, xb) in ca.iter().zip(cb) {
+        for l in 0..LANES {
+            s[l] += xa[l] * xb[l];
+        }
+    }
+    let mut r = ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]));
+    for (&x, &y) in ra.iter().zip(rb) {
+        r += x * y;
+    }
+    r
+}

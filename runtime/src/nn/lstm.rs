@@ -1,0 +1,259 @@
+//! The LSTM cell with PyTorch semantics (gate order i, f, g, o; separate `b_ih`, `b_hh`).
+//!
+//! ```text
+//! z = b_ih + b_hh + W_ihᵀ x + W_hhᵀ h        (4·NH pre-activations, gates i, f, g, o)
+//! i = σ(z_i)  f = σ(z_f)  g = tanh(z_g)  o = σ(z_o)
+//! c' = f ⊙ c + i ⊙ g      h' = o ⊙ tanh(c')
+//! ```
+//!
+//! For back-propagation through time a tape keeps, per step, the input `x`, the state before
+//! the step and `c'`; the post-activation [`Gates`] are either stored too ("full" tape, from
+//! [`Lstm::step`]) or recomputed from `(x, h)` with [`Lstm::gates`] ("recompute" tape). Both
+//! give bit-identical gradients because the gates come from the same code.
+
+use super::ParamSet;
+use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
+use super::kernel::{add_assign, gemv_acc, gemv_t, ger_acc};
+
+/// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
+pub type Gates<const NH: usize> = [[f32; NH]; 4];
+
+/// Index of the input gate in [`Gates`].
+pub const GATE_I: usize = 0;
+/// Index of the forget gate in [`Gates`].
+pub const GATE_F: usize = 1;
+/// Index of the cell candidate in [`Gates`].
+pub const GATE_G: usize = 2;
+/// Index of the output gate in [`Gates`].
+pub const GATE_O: usize = 3;
+
+/// The recurrent state `(h, c)`; in a VJP, its adjoint `(dh, dc)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LstmState<const NH: usize> {
+    /// Hidden state (the LSTM's output).
+    pub h: [f32; NH],
+    /// Cell state.
+    pub c: [f32; NH],
+}
+
+impl<const NH: usize> LstmState<NH> {
+    /// Both zero.
+    pub const fn zeros() -> Self {
+        LstmState {
+            h: [0.0; NH],
+            c: [0.0; NH],
+        }
+    }
+}
+
+/// A read-only LSTM cell `NI → NH`.
+///
+/// Weights are input-major with the gate block as the inner dimensions:
+/// `w_ih[k][gate][j] = weight_ih_l0[gate·NH + j][k]` in PyTorch terms; likewise `w_hh`, and
+/// `b_ih[gate][j] = bias_ih_l0[gate·NH + j]`.
+#[derive(Clone, Copy, Debug)]
+pub struct Lstm<'a, const NI: usize, const NH: usize> {
+    /// Input weights.
+    pub w_ih: &'a [[[f32; NH]; 4]; NI],
+    /// Recurrent weights.
+    pub w_hh: &'a [[[f32; NH]; 4]; NH],
+    /// Input bias.
+    pub b_ih: &'a [[f32; NH]; 4],
+    /// Recurrent bias.
+    pub b_hh: &'a [[f32; NH]; 4],
+}
+
+impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
+    /// The post-activation gates for input `x` and hidden state `h` (overwrites `gates`).
+    ///
+    /// Accumulation order of each pre-activation: `(b_ih + b_hh)`, then `x` in index order,
+    /// then `h` in index order.
+    #[inline]
+    pub fn gates(&self, x: &[f32; NI], h: &[f32; NH], gates: &mut Gates<NH>) {
+        let z = gates.as_flattened_mut();
+        for ((zk, &bi), &bh) in z
+            .iter_mut()
+            .zip(self.b_ih.as_flattened())
+            .zip(self.b_hh.as_flattened())
+        {
+            *zk = bi + bh;
+        }
+        gemv_acc(z, self.w_ih.as_flattened().as_flattened(), x);
+        gemv_acc(z, self.w_hh.as_flattened().as_flattened(), h);
+        for v in gates[GATE_I].iter_mut() {
+            *v = sigmoid(*v);
+        }
+        for v in gates[GATE_F].iter_mut() {
+            *v = sigmoid(*v);
+        }
+        for v in gates[GATE_G].iter_mut() {
+            *v = tanh(*v);
+        }
+        for v in gates[GATE_O].iter_mut() {
+            *v = sigmoid(*v);
+        }
+    }
+
+    /// One step `(x, s) → out`, storing the post-activation gates in `gates` (keep them for a
+    /// full tape, or pass a scratch and recompute them later with [`Lstm::gates`]).
+    #[inline]
+    pub fn step(
+        &self,
+        x: &[f32; NI],
+        s: &LstmState<NH>,
+        out: &mut LstmState<NH>,
+        gates: &mut Gates<NH>,
+    ) {
+        self.gates(x, &s.h, gates);
+        cell(gates, &s.c, &mut out.h, &mut out.c);
+    }
+
+    /// One step updating `s` in place; same arithmetic (and bits) as [`Lstm::step`].
+    #[inline]
+    pub fn step_in_place(&self, x: &[f32; NI], s: &mut LstmState<NH>, gates: &mut Gates<NH>) {
+        self.gates(x, &s.h, gates);
+        for j in 0..NH {
+            let c = gates[GATE_F][j] * s.c[j] + gates[GATE_I][j] * gates[GATE_G][j];
+            s.c[j] = c;
+            s.h[j] = gates[GATE_O][j] * tanh(c);
+        }
+    }
+
+    /// Reverse mode through one step.
+    ///
+    /// Inputs: the step's input `x`, the state `s` before the step, the post-activation
+    /// `gates` of the step, the new cell state `c_out`, and in `d` the adjoint `(dh', dc')`
+    /// of the state after the step. On return `d` holds the adjoint `(dh, dc)` of `s`, so a
+    /// BPTT loop carries one `d` backwards (adding any other use of `h` into `d.h` between
+    /// steps). `dx` (if asked) is overwritten with the input adjoint; parameter gradients are
+    /// accumulated into `grad` (if given). `dz` is caller scratch; on return it holds the
+    /// adjoints of the gate pre-activations.
+    #[inline]
+    pub fn vjp(
+        &self,
+        x: &[f32; NI],
+        s: &LstmState<NH>,
+        gates: &Gates<NH>,
+        c_out: &[f32; NH],
+        d: &mut LstmState<NH>,
+        dx: Option<&mut [f32; NI]>,
+        grad: Option<&mut LstmParams<NI, NH>>,
+        dz: &mut Gates<NH>,
+    ) {
+        for j in 0..NH {
+            let (i, f, g, o) = (
+                gates[GATE_I][j],
+                gates[GATE_F][j],
+                gates[GATE_G][j],
+                gates[GATE_O][j],
+            );
+            let tc = tanh(c_out[j]);
+            let dh = d.h[j];
+            let dc = d.c[j] + dh * o * tanh_grad_from_output(tc);
+            dz[GATE_I][j] = dc * g * sigmoid_grad_from_output(i);
+            dz[GATE_F][j] = dc * s.c[j] * sigmoid_grad_from_output(f);
+            dz[GATE_G][j] = dc * i * tanh_grad_from_output(g);
+            dz[GATE_O][j] = dh * tc * sigmoid_grad_from_output(o);
+            d.c[j] = dc * f;
+        }
+        let dzf = dz.as_flattened();
+        gemv_t(&mut d.h, self.w_hh.as_flattened().as_flattened(), dzf);
+        if let Some(dx) = dx {
+            gemv_t(dx, self.w_ih.as_flattened().as_flattened(), dzf);
+        }
+        if let Some(g) = grad {
+            ger_acc(g.w_ih.as_flattened_mut().as_flattened_mut(), x, dzf);
+            ger_acc(g.w_hh.as_flattened_mut().as_flattened_mut(), &s.h, dzf);
+            add_assign(g.b_ih.as_flattened_mut(), dzf);
+            add_assign(g.b_hh.as_flattened_mut(), dzf);
+        }
+    }
+}
+
+/// `c' = f ⊙ c + i ⊙ g`, `h' = o ⊙ tanh(c')`.
+#[inline]
+fn cell<const NH: usize>(
+    gates: &Gates<NH>,
+    c: &[f32; NH],
+    h_out: &mut [f32; NH],
+    c_out: &mut [f32; NH],
+) {
+    for j in 0..NH {
+        let cn = gates[GATE_F][j] * c[j] + gates[GATE_I][j] * gates[GATE_G][j];
+        c_out[j] = cn;
+        h_out[j] = gates[GATE_O][j] * tanh(cn);
+    }
+}
+
+/// Owned parameters (or gradient accumulator) of an [`Lstm`]; about `16·NH·(NI+NH+2)` bytes
+/// (≈ 270 KB for NI = 4, NH = 128): keep it in a `static` or a `Box`, not on the stack.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LstmParams<const NI: usize, const NH: usize> {
+    /// Input weights, `w_ih[k][gate][j]`.
+    pub w_ih: [[[f32; NH]; 4]; NI],
+    /// Recurrent weights, `w_hh[k][gate][j]`.
+    pub w_hh: [[[f32; NH]; 4]; NH],
+    /// Input bias, `b_ih[gate][j]`.
+    pub b_ih: [[f32; NH]; 4],
+    /// Recurrent bias, `b_hh[gate][j]`.
+    pub b_hh: [[f32; NH]; 4],
+}
+
+impl<const NI: usize, const NH: usize> LstmParams<NI, NH> {
+    /// All zeros (usable in a `static`).
+    pub const fn zeros() -> Self {
+        LstmParams {
+            w_ih: [[[0.0; NH]; 4]; NI],
+            w_hh: [[[0.0; NH]; 4]; NH],
+            b_ih: [[0.0; NH]; 4],
+            b_hh: [[0.0; NH]; 4],
+        }
+    }
+
+    /// A read-only view for the forward/VJP.
+    pub fn view(&self) -> Lstm<'_, NI, NH> {
+        Lstm {
+            w_ih: &self.w_ih,
+            w_hh: &self.w_hh,
+            b_ih: &self.b_ih,
+            b_hh: &self.b_hh,
+        }
+    }
+
+    /// Copies the weights of `v`.
+    pub fn copy_from(&mut self, v: Lstm<'_, NI, NH>) {
+        for i in 0..Self::TENSORS {
+            let src = match i {
+                0 => v.w_ih.as_flattened().as_flattened(),
+                1 => v.w_hh.as_flattened().as_flattened(),
+                2 => v.b_ih.as_flattened(),
+                _ => v.b_hh.as_flattened(),
+            };
+            self.tensor_mut(i).copy_from_slice(src);
+        }
+    }
+}
+
+impl<const NI: usize, const NH: usize> ParamSet for LstmParams<NI, NH> {
+    const TENSORS: usize = 4;
+
+    fn tensor(&self, i: usize) -> &[f32] {
+        match i {
+            0 => self.w_ih.as_flattened().as_flattened(),
+            1 => self.w_hh.as_flattened().as_flattened(),
+            2 => self.b_ih.as_flattened(),
+            3 => self.b_hh.as_flattened(),
+            _ => &[],
+        }
+    }
+
+    fn tensor_mut(&mut self, i: usize) -> &mut [f32] {
+        match i {
+            0 => self.w_ih.as_flattened_mut().as_flattened_mut(),
+            1 => self.w_hh.as_flattened_mut().as_flattened_mut(),
+            2 => self.b_ih.as_flattened_mut(),
+            3 => self.b_hh.as_flattened_mut(),
+            _ => &mut [],
+        }
+    }
+}

@@ -1,0 +1,24 @@
+//! Neural-network layers with reverse-mode VJPs: dense layers, the LSTM cell, activations.
+//!
+//! Weights are read-only **views** (`Copy` structs of references to fixed-size arrays) so that
+//! firmware can keep them in flash and borrow them zero-copy from a blob (nested `f32` arrays
+//! are [`bytemuck::Pod`]). Beside each view is an **owned** parameter struct of the same shape,
+//! used for training, for an adapted head in RAM and as the gradient accumulator.
+//!
+//! Layout conventions: dense weights are **input-major**, `w[i][o]` (PyTorch's `weight`
+//! transposed), so every forward kernel is `y = b; for i { y += w[i] · x[i] }` with the outputs
+//! as vector lanes. LSTM gate blocks are `[[f32; NH]; 4]` in PyTorch's gate order i, f, g, o.
+//!
+//! VJPs take what the forward needs plus the output adjoint, **overwrite** the input adjoints
+//! and **accumulate** (`+=`) parameter gradients into an optional gradient struct.
+
+pub mod act;
+mod dense;
+pub mod kernel;
+mod lstm;
+mod params;
+
+pub use dense::{ConcatDense, ConcatDenseParams, Dense, DenseParams};
+pub use lstm::{GATE_F, GATE_G, GATE_I, GATE_O, Gates, Lstm, LstmParams, LstmState};
+pub use params::ParamSet;
+pub(crate) use params::impl_param_set_composite;

@@ -1,0 +1,418 @@
+//! Gradients of `tfstl::nn` against central differences of an f64 mirror, and the fixed
+//! accumulation order of the kernels.
+
+mod common;
+
+use common::Rng;
+use common::*;
+use proptest::prelude::*;
+use tfstl::nn::kernel::{LANES, dot, gemv_acc};
+use tfstl::nn::{
+    ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
+    ParamSet, act,
+};
+
+// Tolerance table (absolute, relative) for this file.
+/// f32 forward vs the f64 mirror.
+const TOL_FWD: (f64, f64) = (1e-6, 1e-5);
+/// f32 VJP vs f64 central differences.
+const TOL_GRAD: (f64, f64) = (2e-5, 1e-4);
+/// f32 `dot` vs the f64 sum, per unit of Σ|a·b|.
+const TOL_DOT: f64 = 1e-6;
+/// Sigmoid vs f64 (absolute).
+const TOL_SIGMOID: f64 = 2e-7;
+/// Central-difference step on the f64 mirror.
+const FD_STEP: f64 = 1e-6;
+
+const CASES: u32 = 24;
+
+// ---------------------------------------------------------------- dense
+
+const NI: usize = 13;
+const NO: usize = 19;
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(CASES))]
+
+    #[test]
+    fn dense_vjp_matches_finite_differences(seed in any::<u64>()) {
+        let mut rng = Rng(seed);
+        let mut p = DenseParams::<NI, NO>::zeros();
+        rng.params(&mut p, 0.7);
+        let x: [f32; NI] = rng.array(1.0);
+        let r: [f32; NO] = rng.array(1.0);
+        let layer = p.view();
+
+        let mut y = [0.0; NO];
+        layer.forward(&x, &mut y);
+        let t = tensors64(&p);
+        let y64 = dense64(&t[0], &t[1], &widen(&x));
+        assert_close("y", &y, &y64, TOL_FWD.0, TOL_FWD.1);
+
+        let mut dx = [f32::NAN; NI];
+        let mut g = DenseParams::<NI, NO>::zeros();
+        layer.vjp(&x, &r, Some(&mut dx), Some(&mut g));
+        let fdx = fd(&widen(&x), FD_STEP, |x| proj(&r, &dense64(&t[0], &t[1], x)));
+        assert_close("dx", &dx, &fdx, TOL_GRAD.0, TOL_GRAD.1);
+        let fdp = fd_tensors(&t, FD_STEP, |t| proj(&r, &dense64(&t[0], &t[1], &widen(&x))));
+        for i in 0..DenseParams::<NI, NO>::TENSORS {
+            assert_close("dparam", g.tensor(i), &fdp[i], TOL_GRAD.0, TOL_GRAD.1);
+        }
+
+        // Accumulation: a second VJP doubles the gradient, and `None`s change nothing else.
+        layer.vjp(&x, &r, None, Some(&mut g));
+        let mut g1 = DenseParams::<NI, NO>::zeros();
+        layer.vjp(&x, &r, None, Some(&mut g1));
+        g1.scale(2.0);
+        prop_assert_eq!(g, g1);
+    }
+
+    #[test]
+    fn concat_dense_vjp_matches_finite_differences(seed in any::<u64>()) {
+        const NA: usize = 9;
+        const NB: usize = 4;
+        let mut rng = Rng(seed);
+        let mut p = ConcatDenseParams::<NA, NB, NO>::zeros();
+        rng.params(&mut p, 0.7);
+        let a: [f32; NA] = rng.array(1.0);
+        let b: [f32; NB] = rng.array(1.0);
+        let r: [f32; NO] = rng.array(1.0);
+        let layer = p.view();
+        // The mirror: one dense layer over the concatenation (rows of `a` first).
+        let f = |t: &[Vec<f64>], a: &[f64], b: &[f64]| {
+            let w: Vec<f64> = t[0].iter().chain(&t[1]).copied().collect();
+            let x: Vec<f64> = a.iter().chain(b).copied().collect();
+            dense64(&w, &t[2], &x)
+        };
+        let t = tensors64(&p);
+        let (a64, b64) = (widen(&a), widen(&b));
+
+        let mut y = [0.0; NO];
+        layer.forward(&a, &b, &mut y);
+        assert_close("y", &y, &f(&t, &a64, &b64), TOL_FWD.0, TOL_FWD.1);
+
+        let (mut da, mut db) = ([f32::NAN; NA], [f32::NAN; NB]);
+        let mut g = ConcatDenseParams::<NA, NB, NO>::zeros();
+        layer.vjp(&a, &b, &r, Some(&mut da), Some(&mut db), Some(&mut g));
+        assert_close("da", &da, &fd(&a64, FD_STEP, |a| proj(&r, &f(&t, a, &b64))),
+            TOL_GRAD.0, TOL_GRAD.1);
+        assert_close("db", &db, &fd(&b64, FD_STEP, |b| proj(&r, &f(&t, &a64, b))),
+            TOL_GRAD.0, TOL_GRAD.1);
+        let fdp = fd_tensors(&t, FD_STEP, |t| proj(&r, &f(t, &a64, &b64)));
+        for i in 0..3 {
+            assert_close("dparam", g.tensor(i), &fdp[i], TOL_GRAD.0, TOL_GRAD.1);
+        }
+    }
+}
+
+// ---------------------------------------------------------------- LSTM
+
+/// Input size and hidden size of the test LSTM (4·NH = 44: full dot chunks plus a tail).
+const LI: usize = 3;
+const LH: usize = 11;
+
+fn sigmoid64(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// f64 mirror of one LSTM step over tensors in `LstmParams`' ParamSet order.
+fn lstm_step64(t: &[Vec<f64>], x: &[f64], h: &[f64], c: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let nh = h.len();
+    let g4 = 4 * nh;
+    let mut z: Vec<f64> = (0..g4).map(|k| t[2][k] + t[3][k]).collect();
+    for (i, &xi) in x.iter().enumerate() {
+        for k in 0..g4 {
+            z[k] += t[0][i * g4 + k] * xi;
+        }
+    }
+    for (j, &hj) in h.iter().enumerate() {
+        for k in 0..g4 {
+            z[k] += t[1][j * g4 + k] * hj;
+        }
+    }
+    let mut h2 = vec![0.0; nh];
+    let mut c2 = vec![0.0; nh];
+    for j in 0..nh {
+        let i = sigmoid64(z[j]);
+        let f = sigmoid64(z[nh + j]);
+        let g = z[2 * nh + j].tanh();
+        let o = sigmoid64(z[3 * nh + j]);
+        c2[j] = f * c[j] + i * g;
+        h2[j] = o * c2[j].tanh();
+    }
+    (h2, c2)
+}
+
+fn random_lstm(rng: &mut Rng) -> Box<LstmParams<LI, LH>> {
+    let mut p = Box::new(LstmParams::<LI, LH>::zeros());
+    rng.params(&mut *p, 0.6);
+    p
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(CASES))]
+
+    #[test]
+    fn lstm_step_vjp_matches_finite_differences(seed in any::<u64>()) {
+        let mut rng = Rng(seed);
+        let p = random_lstm(&mut rng);
+        let lstm = p.view();
+        let x: [f32; LI] = rng.array(1.5);
+        let s = LstmState { h: rng.array(0.9), c: rng.array(1.5) };
+        let rh: [f32; LH] = rng.array(1.0);
+        let rc: [f32; LH] = rng.array(1.0);
+
+        let mut out = LstmState::zeros();
+        let mut gates: Gates<LH> = [[0.0; LH]; 4];
+        lstm.step(&x, &s, &mut out, &mut gates);
+        let t = tensors64(&*p);
+        let (x64, h64, c64) = (widen(&x), widen(&s.h), widen(&s.c));
+        let (h2, c2) = lstm_step64(&t, &x64, &h64, &c64);
+        assert_close("h'", &out.h, &h2, TOL_FWD.0, TOL_FWD.1);
+        assert_close("c'", &out.c, &c2, TOL_FWD.0, TOL_FWD.1);
+
+        // In-place stepping gives the same bits.
+        let mut s2 = s;
+        let mut gates2 = [[0.0; LH]; 4];
+        lstm.step_in_place(&x, &mut s2, &mut gates2);
+        prop_assert_eq!(s2, out);
+        prop_assert_eq!(gates2, gates);
+
+        let loss = |t: &[Vec<f64>], x: &[f64], h: &[f64], c: &[f64]| {
+            let (h2, c2) = lstm_step64(t, x, h, c);
+            proj(&rh, &h2) + proj(&rc, &c2)
+        };
+        let mut d = LstmState { h: rh, c: rc };
+        let mut dx = [f32::NAN; LI];
+        let mut g = Box::new(LstmParams::<LI, LH>::zeros());
+        let mut dz = [[0.0; LH]; 4];
+        lstm.vjp(&x, &s, &gates, &out.c, &mut d, Some(&mut dx), Some(&mut *g), &mut dz);
+
+        assert_close("dx", &dx, &fd(&x64, FD_STEP, |x| loss(&t, x, &h64, &c64)),
+            TOL_GRAD.0, TOL_GRAD.1);
+        assert_close("dh", &d.h, &fd(&h64, FD_STEP, |h| loss(&t, &x64, h, &c64)),
+            TOL_GRAD.0, TOL_GRAD.1);
+        assert_close("dc", &d.c, &fd(&c64, FD_STEP, |c| loss(&t, &x64, &h64, c)),
+            TOL_GRAD.0, TOL_GRAD.1);
+        let fdp = fd_tensors(&t, FD_STEP, |t| loss(t, &x64, &h64, &c64));
+        for i in 0..LstmParams::<LI, LH>::TENSORS {
+            assert_close("dparam", g.tensor(i), &fdp[i], TOL_GRAD.0, TOL_GRAD.1);
+        }
+    }
+}
+
+/// Steps of the BPTT test.
+const T: usize = 6;
+
+/// Everything a BPTT pass produces.
+#[derive(PartialEq, Debug)]
+struct Bptt {
+    dx: [[f32; LI]; T],
+    d0: LstmState<LH>,
+    grad: Box<LstmParams<LI, LH>>,
+}
+
+/// Unrolls `T` steps from `s0` over `xs`, with loss `Σ_t r[t]·h_{t+1} + q·c_T`, and
+/// back-propagates; `full` keeps the gates of the forward, otherwise they are recomputed.
+fn bptt(
+    p: &LstmParams<LI, LH>,
+    s0: &LstmState<LH>,
+    xs: &[[f32; LI]; T],
+    r: &[[f32; LH]; T],
+    q: &[f32; LH],
+    full: bool,
+) -> Bptt {
+    let lstm = p.view();
+    let mut states = [LstmState::<LH>::zeros(); T + 1];
+    let mut tape_gates = [[[0.0f32; LH]; 4]; T];
+    states[0] = *s0;
+    for t in 0..T {
+        let (before, after) = states.split_at_mut(t + 1);
+        lstm.step(&xs[t], &before[t], &mut after[0], &mut tape_gates[t]);
+    }
+    let mut out = Bptt {
+        dx: [[0.0; LI]; T],
+        d0: LstmState::zeros(),
+        grad: Box::new(LstmParams::zeros()),
+    };
+    let mut d = LstmState { h: r[T - 1], c: *q };
+    let mut dz = [[0.0; LH]; 4];
+    let mut scratch = [[0.0; LH]; 4];
+    for t in (0..T).rev() {
+        let gates = if full {
+            &tape_gates[t]
+        } else {
+            lstm.gates(&xs[t], &states[t].h, &mut scratch);
+            &scratch
+        };
+        lstm.vjp(
+            &xs[t],
+            &states[t],
+            gates,
+            &states[t + 1].c,
+            &mut d,
+            Some(&mut out.dx[t]),
+            Some(&mut *out.grad),
+            &mut dz,
+        );
+        if t > 0 {
+            for j in 0..LH {
+                d.h[j] += r[t - 1][j];
+            }
+        }
+    }
+    out.d0 = d;
+    out
+}
+
+#[test]
+fn bptt_matches_finite_differences_and_recompute_is_bit_identical() {
+    for seed in 0..4u64 {
+        let mut rng = Rng(seed);
+        let p = random_lstm(&mut rng);
+        let s0 = LstmState {
+            h: rng.array(0.9),
+            c: rng.array(1.5),
+        };
+        let mut xs = [[0.0; LI]; T];
+        let mut r = [[0.0; LH]; T];
+        for t in 0..T {
+            xs[t] = rng.array(1.5);
+            r[t] = rng.array(1.0);
+        }
+        let q: [f32; LH] = rng.array(1.0);
+
+        let full = bptt(&p, &s0, &xs, &r, &q, true);
+        let recompute = bptt(&p, &s0, &xs, &r, &q, false);
+        assert_eq!(
+            full, recompute,
+            "full tape and recompute-gates tape must agree exactly"
+        );
+
+        // f64 mirror of the whole unroll over (params, flat xs, h0, c0).
+        let loss = |t: &[Vec<f64>], xs: &[f64], h0: &[f64], c0: &[f64]| {
+            let (mut h, mut c) = (h0.to_vec(), c0.to_vec());
+            let mut l = 0.0;
+            for k in 0..T {
+                (h, c) = lstm_step64(t, &xs[k * LI..(k + 1) * LI], &h, &c);
+                l += proj(&r[k], &h);
+            }
+            l + proj(&q, &c)
+        };
+        let t = tensors64(&*p);
+        let xs64 = widen(xs.as_flattened());
+        let (h64, c64) = (widen(&s0.h), widen(&s0.c));
+        assert_close(
+            "dxs",
+            full.dx.as_flattened(),
+            &fd(&xs64, FD_STEP, |xs| loss(&t, xs, &h64, &c64)),
+            TOL_GRAD.0,
+            TOL_GRAD.1,
+        );
+        assert_close(
+            "dh0",
+            &full.d0.h,
+            &fd(&h64, FD_STEP, |h| loss(&t, &xs64, h, &c64)),
+            TOL_GRAD.0,
+            TOL_GRAD.1,
+        );
+        assert_close(
+            "dc0",
+            &full.d0.c,
+            &fd(&c64, FD_STEP, |c| loss(&t, &xs64, &h64, c)),
+            TOL_GRAD.0,
+            TOL_GRAD.1,
+        );
+        let fdp = fd_tensors(&t, FD_STEP, |t| loss(t, &xs64, &h64, &c64));
+        for i in 0..LstmParams::<LI, LH>::TENSORS {
+            assert_close(
+                "dparam",
+                full.grad.tensor(i),
+                &fdp[i],
+                TOL_GRAD.0,
+                TOL_GRAD.1,
+            );
+        }
+    }
+}
+
+#[test]
+fn gate_indices_follow_pytorch_order() {
+    // i, f, g, o: with every pre-activation zero, i = f = o = ½ and g = 0.
+    let p = LstmParams::<1, 2>::zeros();
+    let mut gates = [[9.0; 2]; 4];
+    p.view().gates(&[0.0], &[0.0; 2], &mut gates);
+    assert_eq!([GATE_I, GATE_F, GATE_G, GATE_O], [0, 1, 2, 3]);
+    assert_eq!(gates, [[0.5; 2], [0.5; 2], [0.0; 2], [0.5; 2]]);
+}
+
+// ---------------------------------------------------------------- kernels and activations
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// `gemv_acc` accumulates every output over the inputs in index order: bit-equal to the
+    /// scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`.
+    #[test]
+    fn gemv_acc_has_the_documented_order(
+        (ni, no, w, x, y) in (0usize..20, 1usize..40).prop_flat_map(|(ni, no)| (
+            Just(ni), Just(no),
+            prop::collection::vec(-10.0f32..10.0, ni * no),
+            prop::collection::vec(-10.0f32..10.0, ni),
+            prop::collection::vec(-10.0f32..10.0, no),
+        ))
+    ) {
+        let mut got = y.clone();
+        gemv_acc(&mut got, &w, &x);
+        for o in 0..no {
+            let mut want = y[o];
+            for i in 0..ni {
+                want += w[i * no + o] * x[i];
+            }
+            prop_assert_eq!(got[o].to_bits(), want.to_bits());
+        }
+    }
+
+    /// `dot` is bit-equal to its documented lane tree and close to the f64 sum.
+    #[test]
+    fn dot_has_the_documented_order(
+        (a, b) in (0usize..70).prop_flat_map(|n| (
+            prop::collection::vec(-10.0f32..10.0, n),
+            prop::collection::vec(-10.0f32..10.0, n),
+        ))
+    ) {
+        let n = a.len();
+        let full = n / LANES * LANES;
+        let mut s = [0.0f32; LANES];
+        for k in 0..full {
+            s[k % LANES] += a[k] * b[k];
+        }
+        let mut want = ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]));
+        for k in full..n {
+            want += a[k] * b[k];
+        }
+        let got = dot(&a, &b);
+        prop_assert_eq!(got.to_bits(), want.to_bits());
+        let exact: f64 = a.iter().zip(&b).map(|(&x, &y)| x as f64 * y as f64).sum();
+        let scale: f64 = a.iter().zip(&b).map(|(&x, &y)| (x as f64 * y as f64).abs()).sum();
+        prop_assert!((got as f64 - exact).abs() <= TOL_DOT * (scale + 1.0));
+    }
+
+    #[test]
+    fn sigmoid_is_accurate_and_never_overflows(x in -200.0f32..200.0) {
+        let s = act::sigmoid(x);
+        prop_assert!((0.0..=1.0).contains(&s));
+        prop_assert!((s as f64 - sigmoid64(x as f64)).abs() <= TOL_SIGMOID);
+        let t = act::tanh(x);
+        prop_assert!((t as f64 - (x as f64).tanh()).abs() <= TOL_SIGMOID);
+    }
+}
+
+#[test]
+fn sigmoid_extremes() {
+    assert_eq!(act::sigmoid(f32::INFINITY), 1.0);
+    assert_eq!(act::sigmoid(f32::NEG_INFINITY), 0.0);
+    assert_eq!(act::sigmoid(f32::MAX), 1.0);
+    assert_eq!(act::sigmoid(-f32::MAX), 0.0);
+    assert!(act::sigmoid(f32::NAN).is_nan());
+}
