@@ -135,7 +135,7 @@ fn check_cnn<
 
     let mut scratch = Box::new(CnnScratch::<C1, S1, SP>::zeros());
     let mut code = [f32::NAN; NE];
-    cnn.forward(&*image, &mut scratch, &mut code);
+    cnn.forward(&image, &mut scratch, &mut code);
     let t = tensors64(&p);
     let (code64, margin) = cnn64(&t, C, S, K, &img64);
     assert!(
@@ -145,7 +145,7 @@ fn check_cnn<
     assert_close("code", &code, &code64, TOL_FWD.0, TOL_FWD.1);
 
     let mut g = CnnParams::<C, C1, K>::zeros();
-    cnn.vjp(&*image, &mut scratch, &r, &mut g);
+    cnn.vjp(&image, &mut scratch, &r, &mut g);
     let fdp = fd_tensors(&t, FD_STEP, |t| proj(&r, &cnn64(t, C, S, K, &img64).0));
     for i in 0..CnnParams::<C, C1, K>::TENSORS {
         if g.trainable(i) {
@@ -159,7 +159,7 @@ fn check_cnn<
     }
     // Gradients accumulate (`+=`): a second pass doubles them.
     let mut g2 = g.clone();
-    cnn.vjp(&*image, &mut scratch, &r, &mut g2);
+    cnn.vjp(&image, &mut scratch, &r, &mut g2);
     for i in 0..CnnParams::<C, C1, K>::TENSORS {
         let twice: Vec<f64> = g.tensor(i).iter().map(|&v| 2.0 * v as f64).collect();
         assert_close("2·grad", g2.tensor(i), &twice, 1e-6, 1e-6);
