@@ -15,4 +15,7 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod dynamics;
+pub mod optim;
+pub mod rng;
 pub mod stl;
