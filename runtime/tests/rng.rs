@@ -161,3 +161,13 @@ fn uniform_moments() {
     let mean = (0..N).map(|_| r.uniform() as f64).sum::<f64>() / N as f64;
     assert!((mean - 0.5).abs() < TOL_UNIFORM_MEAN, "mean {mean}");
 }
+
+#[test]
+fn generator_is_small() {
+    // 16 bytes of xoshiro state plus the cached Gaussian.
+    assert!(
+        std::mem::size_of::<Rng>() <= 24,
+        "{}",
+        std::mem::size_of::<Rng>()
+    );
+}

@@ -42,23 +42,36 @@ pub struct Bicycle {
 }
 
 /// Below this |z| sinc and its derivative use their Taylor series (the closed form of sinc′
-/// cancels badly near 0). Both forms agree to ~1 ulp at the switch.
-const SINC_SERIES_BELOW: f32 = 0.5;
+/// cancels near 0: ~1e-6 relative error at |z| = 0.5, ~2e-7 at 1). Both forms agree to a few
+/// ulp at the switch.
+const SINC_SERIES_BELOW: f32 = 1.0;
+
+/// sinc z = Σ (−1)ⁿ z²ⁿ/(2n+1)!, n ≤ 5 (next term < 2e-10 at |z| = 1): ratios of successive
+/// coefficients, 1/((2n)(2n+1)).
+const SINC_SERIES: [f32; 5] = [1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0, 1.0 / 110.0];
+
+/// sinc′ z = −z/3 · Σ ratios 1/(2(n−1)(2n+1)), n = 2..=6 (next term < 2e-11 at |z| = 1).
+const DSINC_SERIES: [f32; 5] = [1.0 / 10.0, 1.0 / 28.0, 1.0 / 54.0, 1.0 / 88.0, 1.0 / 130.0];
+
+/// `1 − z²c₀(1 − z²c₁(1 − …))`, innermost first (a fixed order).
+#[inline]
+fn alternating(z2: f32, c: &[f32; 5]) -> f32 {
+    let mut acc = 1.0;
+    for &ci in c.iter().rev() {
+        acc = 1.0 - z2 * ci * acc;
+    }
+    acc
+}
 
 /// `(sinc z, sinc′ z)` with `sinc z = sin z / z`, stable near 0.
 #[inline]
 fn sinc_d(z: f32) -> (f32, f32) {
     if z.abs() < SINC_SERIES_BELOW {
         let z2 = z * z;
-        // 1 − z²/3! + z⁴/5! − z⁶/7! + z⁸/9! (next term < 3e-11 at |z| = 0.5)
-        let s = 1.0
-            - z2 * (1.0 / 6.0)
-                * (1.0 - z2 * (1.0 / 20.0) * (1.0 - z2 * (1.0 / 42.0) * (1.0 - z2 * (1.0 / 72.0))));
-        // −z/3 + z³/30 − z⁵/840 + z⁷/45360 (next term < 3e-9 relative at |z| = 0.5)
-        let d = -z
-            * (1.0 / 3.0)
-            * (1.0 - z2 * (1.0 / 10.0) * (1.0 - z2 * (1.0 / 28.0) * (1.0 - z2 * (1.0 / 54.0))));
-        (s, d)
+        (
+            alternating(z2, &SINC_SERIES),
+            -z * (1.0 / 3.0) * alternating(z2, &DSINC_SERIES),
+        )
     } else {
         let (sn, cs) = sincosf(z);
         let s = sn / z;
@@ -302,5 +315,35 @@ impl Dynamics<4, 2> for Bicycle {
             });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{SINC_SERIES_BELOW, sinc_d};
+
+    /// sinc and sinc′ against f64 closed forms, on both sides of the series switch.
+    #[test]
+    fn sinc_matches_f64() {
+        for i in -4000i32..=4000 {
+            let z = i as f32 * 5e-4; // |z| ≤ 2, steps cross ±1
+            let (s, d) = sinc_d(z);
+            let zz = z as f64;
+            let (ws, wd) = if zz == 0.0 {
+                (1.0, 0.0)
+            } else {
+                let s = libm::sin(zz) / zz;
+                (s, (libm::cos(zz) - s) / zz)
+            };
+            assert!((s as f64 - ws).abs() <= 1.2e-7, "sinc({z}) {s} vs {ws}");
+            assert!((d as f64 - wd).abs() <= 1.5e-7, "sinc'({z}) {d} vs {wd}");
+        }
+        let below = f32::from_bits(SINC_SERIES_BELOW.to_bits() - 1);
+        let (sb, db) = sinc_d(below);
+        let (sa, da) = sinc_d(SINC_SERIES_BELOW);
+        assert!(
+            (sa - sb).abs() <= 2e-7 && (da - db).abs() <= 3e-7,
+            "{sb} {sa} {db} {da}"
+        );
     }
 }

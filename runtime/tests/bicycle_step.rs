@@ -1,0 +1,307 @@
+//! `Bicycle::step` is the exact solution of the continuous model over one step: against a fine
+//! f64 RK4 integration, against the f64 closed form, on the straight line; finite everywhere;
+//! parameter and state checks; serde round trip.
+
+mod common;
+
+use common::{Points, Ref, TWISTY};
+use proptest::prelude::*;
+use tfstl::dynamics::{Bicycle, Dynamics, ParamError, StateError};
+
+// ---- tolerance table (this file) ----
+/// f32 step vs fine RK4 of the ODE (f64), per component: |Δ| ≤ TOL_RK4·(1 + |x|). Measured:
+/// RK4 and the f64 closed form agree to ~5e-8; the f32 step is within ~5e-7 relative of both.
+const TOL_RK4: f64 = 1e-5;
+/// f32 step vs the f64 closed form.
+const TOL_CLOSED: f64 = 2e-6;
+/// Straight line: displacement vs S.
+const TOL_LINE: f64 = 2e-6;
+/// RK4 sub-steps per control step.
+const RK4_SUBSTEPS: usize = 4000;
+
+fn widen(x: [f32; 4]) -> [f64; 4] {
+    x.map(|v| v as f64)
+}
+
+fn rel_close(got: [f32; 4], want: [f64; 4], tol: f64) -> bool {
+    (0..4).all(|i| (got[i] as f64 - want[i]).abs() <= tol * (1.0 + want[i].abs()))
+}
+
+fn random_state(p: &mut Points, b: &Bicycle) -> ([f32; 4], [f32; 2]) {
+    let x = [
+        p.range(-20.0, 20.0) as f32,
+        p.range(-20.0, 20.0) as f32,
+        p.range(-3.2, 3.2) as f32,
+        p.range(b.v_min as f64, b.v_max as f64) as f32,
+    ];
+    let u = [
+        p.range(b.u_min[0] as f64, b.u_max[0] as f64) as f32,
+        p.range(b.u_min[1] as f64, b.u_max[1] as f64) as f32,
+    ];
+    (x, u)
+}
+
+#[test]
+fn step_matches_rk4_of_the_ode() {
+    for (b, seed) in [(Bicycle::PAPER, 10u64), (TWISTY, 11)] {
+        let r = Ref::of(&b);
+        let mut p = Points(seed);
+        let mut saturated = 0;
+        for _ in 0..200 {
+            let (x, u) = random_state(&mut p, &b);
+            let want = r.rk4(widen(x), [u[0] as f64, u[1] as f64], RK4_SUBSTEPS);
+            let got = b.step(&x, &u);
+            assert!(
+                rel_close(got, want, TOL_RK4),
+                "{b:?}\n x {x:?} u {u:?}\n got {got:?}\n rk4 {want:?}"
+            );
+            let v_end = x[3] + u[0] * b.dt;
+            saturated += usize::from(v_end > b.v_max || v_end < b.v_min);
+        }
+        assert!(saturated > 20, "too few saturating samples ({saturated})");
+    }
+}
+
+#[test]
+fn step_matches_rk4_on_the_edge_cases() {
+    let b = Bicycle::PAPER;
+    let r = Ref::of(&b);
+    for (v, a, d) in [
+        (0.0f32, 0.0f32, 0.2f32),
+        (0.0, 2.0, -0.344),
+        (0.0, -2.0, 0.1),
+        (5.0, 0.0, 0.344),
+        (5.0, 3.0, -0.1),
+        (5.0, -3.0, 0.0),
+        (4.6, 3.0, 0.3),
+        (0.4, -3.0, -0.3),
+        (3.5, 3.0, 0.0),
+        (2.0, 1.0, 1e-6),
+        (2.0, 1.0, -1e-4),
+    ] {
+        let x = [1.0, 2.0, 0.8, v];
+        let want = r.rk4(widen(x), [a as f64, d as f64], RK4_SUBSTEPS);
+        assert!(
+            rel_close(b.step(&x, &[a, d]), want, TOL_RK4),
+            "v {v} a {a} d {d}"
+        );
+    }
+}
+
+#[test]
+fn step_matches_the_f64_closed_form() {
+    for (b, seed) in [(Bicycle::PAPER, 20u64), (TWISTY, 21)] {
+        let r = Ref::of(&b);
+        let mut p = Points(seed);
+        for _ in 0..5000 {
+            let (x, u) = random_state(&mut p, &b);
+            let want = r.step(widen(x), [u[0] as f64, u[1] as f64]);
+            let got = b.step(&x, &u);
+            assert!(
+                rel_close(got, want, TOL_CLOSED),
+                "x {x:?} u {u:?} got {got:?} want {want:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn distance_is_the_saturated_integral() {
+    let b = Bicycle::PAPER;
+    let r = Ref::of(&b);
+    for (v, a, s) in [
+        (2.0f32, 0.0f32, 1.0f64),
+        (0.0, 2.0, 0.25),
+        (5.0, 1.0, 2.5),
+        (0.0, -1.0, 0.0),
+    ] {
+        assert!((b.distance(v, a) as f64 - s).abs() < 1e-7, "v {v} a {a}");
+    }
+    // 4.5 m/s + 2 m/s² reaches 5 m/s at τ = 0.25 s: 0.25·4.75 + 0.25·5 = 2.4375 m.
+    assert!((b.distance(4.5, 2.0) as f64 - 2.4375).abs() < 1e-6);
+    // 1 m/s − 3 m/s² stops at τ = 1/3 s: 1/6 m.
+    assert!((b.distance(1.0, -3.0) as f64 - 1.0 / 6.0).abs() < 1e-6);
+    let mut p = Points(30);
+    for _ in 0..2000 {
+        let (v, a) = (p.range(-1.0, 6.0) as f32, p.range(-4.0, 4.0) as f32);
+        let want = r.distance(v as f64, a as f64);
+        assert!((b.distance(v, a) as f64 - want).abs() < 1e-6, "v {v} a {a}");
+    }
+}
+
+#[test]
+fn straight_line_moves_exactly_s() {
+    let b = Bicycle::PAPER;
+    let mut p = Points(40);
+    for _ in 0..500 {
+        let (x, u) = random_state(&mut p, &b);
+        let u = [u[0], 0.0];
+        let y = b.step(&x, &u);
+        let s = b.distance(x[3], u[0]) as f64;
+        let (dx, dy) = (y[0] as f64 - x[0] as f64, y[1] as f64 - x[1] as f64);
+        let psi = x[2] as f64;
+        assert_eq!(y[2], x[2], "heading must not change");
+        assert!((dx - s * psi.cos()).abs() <= TOL_LINE * (1.0 + x[0].abs() as f64));
+        assert!((dy - s * psi.sin()).abs() <= TOL_LINE * (1.0 + x[1].abs() as f64));
+    }
+    // The reference code's small-β branch left the car standing; here it drives.
+    for d in [0.0f32, 1e-6, -1e-5, 1e-3] {
+        let y = b.step(&[0.0, 0.0, 0.0, 2.0], &[0.0, d]);
+        assert!(
+            (y[0] as f64 - 1.0).abs() < 1e-6,
+            "delta {d}: moved {}",
+            y[0]
+        );
+    }
+}
+
+#[test]
+fn check_state_accepts_the_valid_set_and_names_the_bad_component() {
+    let b = Bicycle::PAPER;
+    assert_eq!(b.check_state(&[1.0, -3.0, 10.0, 0.0]), Ok(()));
+    assert_eq!(b.check_state(&[1.0, -3.0, -10.0, 5.0]), Ok(()));
+    assert_eq!(
+        b.check_state(&[0.0, 0.0, 0.0, 5.0 + 0.5 * Bicycle::V_TOL]),
+        Ok(())
+    );
+    assert_eq!(
+        b.check_state(&[0.0, 0.0, 0.0, -0.5 * Bicycle::V_TOL]),
+        Ok(())
+    );
+    assert_eq!(
+        b.check_state(&[0.0, f32::NAN, 0.0, 1.0]),
+        Err(StateError::NotFinite { index: 1 })
+    );
+    assert_eq!(
+        b.check_state(&[0.0, 0.0, f32::INFINITY, 1.0]),
+        Err(StateError::NotFinite { index: 2 })
+    );
+    assert_eq!(
+        b.check_state(&[0.0, 0.0, 0.0, f32::NAN]),
+        Err(StateError::NotFinite { index: 3 })
+    );
+    assert!(matches!(
+        b.check_state(&[0.0, 0.0, 0.0, 5.01]),
+        Err(StateError::AboveMax { index: 3, .. })
+    ));
+    assert!(matches!(
+        b.check_state(&[0.0, 0.0, 0.0, -0.01]),
+        Err(StateError::BelowMin { index: 3, .. })
+    ));
+    let msg = format!("{}", b.check_state(&[0.0, 0.0, 0.0, 6.0]).unwrap_err());
+    assert!(msg.contains("state[3]") && msg.contains('6'), "{msg}");
+}
+
+#[test]
+fn check_validates_parameters() {
+    assert_eq!(Bicycle::PAPER.check(), Ok(()));
+    assert_eq!(TWISTY.check(), Ok(()));
+    let p = Bicycle::PAPER;
+    let cases = [
+        (
+            Bicycle { l_r: f32::NAN, ..p },
+            ParamError::NotFinite { field: "l_r" },
+        ),
+        (
+            Bicycle {
+                disturbance_std: [0.05, f32::INFINITY],
+                ..p
+            },
+            ParamError::NotFinite { field: "delta_std" },
+        ),
+        (
+            Bicycle { l_f: 0.0, ..p },
+            ParamError::NotPositive { field: "l_f" },
+        ),
+        (
+            Bicycle { dt: -0.5, ..p },
+            ParamError::NotPositive { field: "dt" },
+        ),
+        (
+            Bicycle { v_min: 6.0, ..p },
+            ParamError::EmptyRange { field: "v" },
+        ),
+        (
+            Bicycle {
+                u_min: [4.0, -0.3],
+                ..p
+            },
+            ParamError::EmptyRange { field: "a" },
+        ),
+        (
+            Bicycle {
+                u_max: [3.0, 1.6],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "delta" },
+        ),
+        (
+            Bicycle {
+                disturbance_std: [-0.1, 0.02],
+                ..p
+            },
+            ParamError::NegativeStd { field: "a_std" },
+        ),
+    ];
+    for (b, e) in cases {
+        assert_eq!(b.check(), Err(e), "{b:?}");
+    }
+}
+
+#[test]
+fn paper_parameters_and_trait_accessors() {
+    let b = Bicycle::PAPER;
+    assert_eq!(
+        (b.l_r, b.l_f, b.dt, b.v_min, b.v_max),
+        (0.7, 0.5, 0.5, 0.0, 5.0)
+    );
+    assert_eq!(Dynamics::dt(&b), 0.5);
+    assert_eq!(b.control_bounds(), ([-3.0, -0.344], [3.0, 0.344]));
+    assert_eq!(b.disturbance_std(), [0.05, 0.02]);
+}
+
+#[test]
+fn serde_round_trip() {
+    let mut buf = [0u8; 64];
+    let bytes = postcard::to_slice(&TWISTY, &mut buf).unwrap();
+    let back: Bicycle = postcard::from_bytes(bytes).unwrap();
+    assert_eq!(back, TWISTY);
+}
+
+fn finite_f32() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        proptest::num::f32::NORMAL | proptest::num::f32::SUBNORMAL | proptest::num::f32::ZERO,
+        -10.0f32..10.0,
+        Just(0.0f32),
+        Just(5.0f32),
+        Just(f32::MAX),
+        Just(f32::MIN),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(4000))]
+
+    #[test]
+    fn finite_in_finite_out(
+        x in proptest::array::uniform4(finite_f32()),
+        u in proptest::array::uniform2(finite_f32()),
+        w in proptest::array::uniform2(finite_f32()),
+        g in proptest::array::uniform4(-1e3f32..1e3),
+        twisty in any::<bool>(),
+    ) {
+        let b = if twisty { TWISTY } else { Bicycle::PAPER };
+        let y = b.step(&x, &u);
+        prop_assert!(y.iter().all(|v| v.is_finite()), "step {x:?} {u:?} -> {y:?}");
+        let (dx, du) = b.step_vjp(&x, &u, &g);
+        prop_assert!(dx.iter().chain(&du).all(|v| v.is_finite()), "vjp {x:?} {u:?} -> {dx:?} {du:?}");
+        prop_assert!(y[3] >= b.v_min && y[3] <= b.v_max);
+        // Disturbance well inside f32 range so u + w itself stays finite.
+        let w = w.map(|v| if v.abs() > 1e30 { 0.0 } else { v });
+        let u = u.map(|v| if v.abs() > 1e30 { 0.0 } else { v });
+        let a = b.actuate(&u, &w);
+        prop_assert!(a[0] >= b.u_min[0] && a[0] <= b.u_max[0] && a[1] >= b.u_min[1] && a[1] <= b.u_max[1]);
+        let da = b.actuate_vjp(&u, &w, &[1.0, 1.0]);
+        prop_assert!(da.iter().all(|v| *v == 0.0 || *v == 1.0));
+    }
+}
