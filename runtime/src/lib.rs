@@ -15,6 +15,9 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod dynamics;
 pub mod encoder;
 pub mod nn;
+pub mod optim;
+pub mod rng;
 pub mod stl;
