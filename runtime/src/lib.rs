@@ -15,9 +15,14 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod adapt;
+pub mod controller;
 pub mod dynamics;
 pub mod encoder;
 pub mod nn;
 pub mod optim;
+pub mod policy;
 pub mod rng;
+pub mod robustness;
+pub mod rollout;
 pub mod stl;

@@ -11,7 +11,7 @@ use super::until::{BACKWARD_ROWS, FORWARD_ROWS};
 use core::fmt;
 
 /// How min and max are computed.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Mode {
     /// True min/max; the gradient is the subgradient with "first wins" ties.
     Exact,

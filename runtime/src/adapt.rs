@@ -1,0 +1,385 @@
+//! Online adaptation (Algorithm 2 of the paper): estimate the expected robustness of the
+//! predicted trajectory over `M` disturbance samples; while it is negative and fewer than
+//! `N_gd` steps were taken, take one optimiser step on the head along ∇E[ρ].
+//!
+//! Worst-case work per call is fixed by `(M, N_gd, K)`: one forward pass of `M` rollouts, then
+//! per step `M` forward+backward passes and `M` forward passes. A step that yields a non-finite
+//! parameter, gradient or robustness is undone: the head returns to the last good one and the
+//! optimiser state is cleared.
+
+use crate::dynamics::Dynamics;
+use crate::nn::{Dense, DenseParams, ParamSet};
+use crate::optim::{OptimError, Optimizer};
+use crate::robustness::{RobustnessError, TrajectoryBuffers, robustness, robustness_grad};
+use crate::rollout::{GateTape, Grads, Rollout, RolloutError, Start, Tape};
+use crate::stl::{Formula, Mode, SignalSet};
+use core::fmt;
+
+/// How adaptation runs.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdaptConfig {
+    /// Disturbance samples `M` per estimate (at most the state's sample capacity).
+    pub samples: u16,
+    /// Largest number of optimiser steps `N_gd` per control step.
+    pub max_steps: u8,
+    /// The optimiser (Adam, lr 1e-3, by default).
+    pub optimizer: Optimizer,
+    /// Robustness semantics used for the estimate and its gradient.
+    pub mode: Mode,
+}
+
+impl Default for AdaptConfig {
+    fn default() -> Self {
+        AdaptConfig {
+            samples: 4,
+            max_steps: 3,
+            optimizer: Optimizer::Adam(Default::default()),
+            mode: Mode::Exact,
+        }
+    }
+}
+
+/// What an adaptation call did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptReport {
+    /// E[ρ] with the head as it was on entry.
+    pub rho_before: f32,
+    /// E[ρ] with the head as it is on return.
+    pub rho_after: f32,
+    /// Optimiser steps kept.
+    pub steps: u8,
+    /// Whether a step was undone because something became non-finite.
+    pub reverted: bool,
+}
+
+/// Why adaptation could not run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum AdaptError {
+    /// `samples` is zero or exceeds the disturbance buffer.
+    BadSampleCount,
+    /// The optimiser configuration is invalid.
+    Optimizer(OptimError),
+    /// A rollout failed.
+    Rollout(RolloutError),
+    /// Judging a predicted trajectory failed.
+    Robustness(RobustnessError),
+}
+
+impl fmt::Display for AdaptError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AdaptError::BadSampleCount => f.write_str("adaptation sample count out of range"),
+            AdaptError::Optimizer(e) => write!(f, "optimiser: {e}"),
+            AdaptError::Rollout(e) => write!(f, "rollout: {e}"),
+            AdaptError::Robustness(e) => write!(f, "robustness: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for AdaptError {}
+
+impl From<RolloutError> for AdaptError {
+    fn from(e: RolloutError) -> Self {
+        AdaptError::Rollout(e)
+    }
+}
+
+impl From<RobustnessError> for AdaptError {
+    fn from(e: RobustnessError) -> Self {
+        AdaptError::Robustness(e)
+    }
+}
+
+/// The adaptable head and its optimiser state (caller-owned, `static`-friendly).
+#[derive(Clone, Debug)]
+pub struct HeadState<const NH: usize, const NU: usize> {
+    /// The head in use.
+    pub head: DenseParams<NH, NU>,
+    good: DenseParams<NH, NU>,
+    grad: DenseParams<NH, NU>,
+    m: DenseParams<NH, NU>,
+    v: DenseParams<NH, NU>,
+    t: u32,
+}
+
+impl<const NH: usize, const NU: usize> HeadState<NH, NU> {
+    /// Zeroed state (usable in a `static`); call [`HeadState::reset`] before use.
+    pub const fn new() -> Self {
+        HeadState {
+            head: DenseParams::zeros(),
+            good: DenseParams::zeros(),
+            grad: DenseParams::zeros(),
+            m: DenseParams::zeros(),
+            v: DenseParams::zeros(),
+            t: 0,
+        }
+    }
+
+    /// Restores the head from the trained weights and clears the optimiser.
+    pub fn reset(&mut self, trained: Dense<'_, NH, NU>) {
+        self.head.copy_from(trained);
+        self.clear_optimizer();
+    }
+
+    fn clear_optimizer(&mut self) {
+        self.m.zero();
+        self.v.zero();
+        self.t = 0;
+    }
+}
+
+impl<const NH: usize, const NU: usize> Default for HeadState<NH, NU> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Rollout tape and trajectory buffers shared by every sample of an estimate.
+pub struct AdaptBuffers<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const NS: usize,
+    const CAP: usize,
+> {
+    /// Rollout tape (recompute mode).
+    pub tape: Tape<NX, NU, NH, T, N>,
+    gx: [[f32; NX]; N],
+    /// Trajectory → robustness buffers.
+    pub traj: TrajectoryBuffers<NX, N, NS, CAP>,
+}
+
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const NS: usize,
+    const CAP: usize,
+> AdaptBuffers<NX, NU, NH, T, N, NS, CAP>
+{
+    /// Zeroed buffers (usable in a `static`).
+    pub const fn new() -> Self {
+        AdaptBuffers {
+            tape: Tape::new(),
+            gx: [[0.0; NX]; N],
+            traj: TrajectoryBuffers::new(),
+        }
+    }
+}
+
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const NS: usize,
+    const CAP: usize,
+> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Everything an estimate of E[ρ] reads: the closed loop, the spec, where the prediction
+/// starts, the observed history and the disturbance samples (`w[m][k]`, `k < steps`).
+pub struct Estimate<
+    'a,
+    'w,
+    D,
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const CAP: usize,
+    const NS: usize,
+> {
+    /// Policy and plant.
+    pub rollout: Rollout<'a, 'w, D, NX, NU, NH>,
+    /// The specification.
+    pub formula: &'a Formula<CAP>,
+    /// Its signals for the current environment.
+    pub signals: &'a SignalSet<NS>,
+    /// Start of the prediction (the current state and cached LSTM state).
+    pub start: Start<'a, NX, NH>,
+    /// Observed states `x_0 ..= x_t` (the last one is the start state).
+    pub history: &'a [[f32; NX]],
+    /// Disturbance samples.
+    pub w: &'a [[[f32; NU]; T]],
+    /// Steps to predict.
+    pub steps: usize,
+    /// Robustness semantics.
+    pub mode: Mode,
+}
+
+impl<
+    D: Dynamics<NX, NU>,
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const CAP: usize,
+    const NS: usize,
+> Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>
+{
+    fn check(&self) -> Result<(), AdaptError> {
+        if self.w.is_empty() {
+            return Err(AdaptError::BadSampleCount);
+        }
+        if self.steps > T {
+            return Err(RolloutError::TooManySteps.into());
+        }
+        Ok(())
+    }
+
+    /// E[ρ] with head `head`.
+    pub fn value<const N: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+    ) -> Result<f32, AdaptError> {
+        self.check()?;
+        let mut sum = 0.0f32;
+        for w in self.w {
+            self.rollout.forward(
+                head,
+                self.start,
+                &w[..self.steps],
+                None,
+                &mut buf.tape,
+                None,
+            )?;
+            sum += robustness(
+                self.formula,
+                self.signals,
+                self.history,
+                &buf.tape.states()[1..],
+                self.mode,
+                &mut buf.traj,
+            )?;
+        }
+        Ok(sum / self.w.len() as f32)
+    }
+
+    /// E[ρ] with head `head`, and ∂E[ρ]/∂head accumulated into `grad`. With `gates` the
+    /// full tape mode is used, otherwise gates are recomputed; both give the same bits.
+    pub fn value_and_grad<const N: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+        mut gates: Option<&mut GateTape<NH, T>>,
+        grad: &mut DenseParams<NH, NU>,
+    ) -> Result<f32, AdaptError> {
+        self.check()?;
+        let scale = 1.0 / self.w.len() as f32;
+        let mut sum = 0.0f32;
+        let k = self.steps;
+        for w in self.w {
+            self.rollout.forward(
+                head,
+                self.start,
+                &w[..k],
+                None,
+                &mut buf.tape,
+                gates.as_deref_mut(),
+            )?;
+            let gx = &mut buf.gx[..k + 1];
+            gx.fill([0.0; NX]);
+            sum += robustness_grad(
+                self.formula,
+                self.signals,
+                self.history,
+                &buf.tape.states()[1..],
+                self.mode,
+                scale,
+                &mut buf.traj,
+                gx,
+            )?;
+            self.rollout.backward(
+                head,
+                &buf.tape,
+                gates.as_deref(),
+                None,
+                gx,
+                None,
+                Grads {
+                    head: Some(&mut *grad),
+                    lstm: None,
+                },
+            )?;
+        }
+        Ok(sum / self.w.len() as f32)
+    }
+}
+
+/// Algorithm 2: adapts `state.head` in place; returns what it did.
+pub fn adapt<
+    D: Dynamics<NX, NU>,
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const NS: usize,
+    const CAP: usize,
+>(
+    cfg: &AdaptConfig,
+    est: &Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>,
+    state: &mut HeadState<NH, NU>,
+    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+) -> Result<AdaptReport, AdaptError> {
+    cfg.optimizer.check().map_err(AdaptError::Optimizer)?;
+    let rho0 = est.value(state.head.view(), buf)?;
+    let mut report = AdaptReport {
+        rho_before: rho0,
+        rho_after: rho0,
+        steps: 0,
+        reverted: false,
+    };
+    if !rho0.is_finite() {
+        return Ok(report);
+    }
+    let mut rho = rho0;
+    state.good.clone_from(&state.head);
+    while rho < 0.0 && report.steps < cfg.max_steps {
+        state.grad.zero();
+        est.value_and_grad(state.head.view(), buf, None, &mut state.grad)?;
+        let ok = state.grad.all_finite() && {
+            // Ascent on E[ρ]: the optimisers minimise, so step along −∇.
+            state.grad.scale(-1.0);
+            state.t = state.t.saturating_add(1);
+            for i in 0..<DenseParams<NH, NU> as ParamSet>::TENSORS {
+                cfg.optimizer.step(
+                    state.t,
+                    state.head.tensor_mut(i),
+                    state.grad.tensor(i),
+                    state.m.tensor_mut(i),
+                    state.v.tensor_mut(i),
+                );
+            }
+            state.head.all_finite()
+        };
+        let next = if ok {
+            est.value(state.head.view(), buf)?
+        } else {
+            f32::NAN
+        };
+        if !next.is_finite() {
+            state.head.clone_from(&state.good);
+            state.clear_optimizer();
+            report.reverted = true;
+            break;
+        }
+        state.good.clone_from(&state.head);
+        rho = next;
+        report.steps += 1;
+    }
+    report.rho_after = rho;
+    Ok(report)
+}

@@ -1,0 +1,337 @@
+//! The public face: `reset` once per episode, `step` once per control period.
+//!
+//! Each real step consumes the new state with one LSTM update (the LSTM state after the
+//! observed history is cached, never replayed), then, depending on the [`Strategy`]:
+//!
+//! - [`Strategy::OpenLoop`]: at `t = 0` plans the whole horizon with π_θ under zero
+//!   disturbance and afterwards replays the plan blind;
+//! - [`Strategy::Tf`]: the trajectory-feedback policy, `u_t = head(h_t)`;
+//! - [`Strategy::TfStar`]: TF with online adaptation — Algorithm 2 ([`crate::adapt`]) on the
+//!   head before computing `u_t`; adaptations persist for the rest of the episode.
+//!
+//! A non-finite or out-of-range state is an error, never a NaN control; for that case
+//! [`Controller::fallback`] is a safe control chosen by the integrator (for the bicycle:
+//! full brake, wheel straight, see [`brake_straight`]).
+
+use crate::adapt::{
+    AdaptBuffers, AdaptConfig, AdaptError, AdaptReport, Estimate, HeadState, adapt,
+};
+use crate::dynamics::{Dynamics, StateError};
+use crate::nn::LstmState;
+use crate::policy::Policy;
+use crate::rng::Rng;
+use crate::rollout::{Rollout, Start};
+use crate::stl::{Formula, SignalSet};
+use core::fmt;
+
+/// How controls are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Strategy {
+    /// Plan once at `t = 0`, then execute blind.
+    OpenLoop,
+    /// Trajectory feedback without adaptation.
+    Tf,
+    /// Trajectory feedback with up to `n` adaptation steps per control step (TF*-n).
+    TfStar(u8),
+}
+
+/// What a step did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport {
+    /// Index of the state that was consumed.
+    pub t: u16,
+    /// The adaptation, for [`Strategy::TfStar`].
+    pub adapt: Option<AdaptReport>,
+}
+
+/// Why a step produced no control.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum StepError {
+    /// The state is non-finite or out of range.
+    State(StateError),
+    /// `step` before `reset`.
+    NotReset,
+    /// The episode already has `T` controls.
+    EpisodeOver,
+    /// The policy produced a non-finite control (corrupt weights or initial state).
+    NonFiniteControl,
+    /// Adaptation failed.
+    Adapt(AdaptError),
+}
+
+impl fmt::Display for StepError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StepError::State(e) => write!(f, "bad state: {e}"),
+            StepError::NotReset => f.write_str("controller used before reset"),
+            StepError::EpisodeOver => f.write_str("episode horizon reached"),
+            StepError::NonFiniteControl => f.write_str("policy produced a non-finite control"),
+            StepError::Adapt(e) => write!(f, "adaptation: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for StepError {}
+
+/// The fallback for a bicycle-like control `[a, δ, …]`: first component at its lower bound
+/// (full brake), the others at 0 clamped into their box (wheel straight).
+pub fn brake_straight<const NU: usize>(lo: &[f32; NU], hi: &[f32; NU]) -> [f32; NU] {
+    core::array::from_fn(|i| {
+        if i == 0 {
+            lo[0]
+        } else if 0.0 < lo[i] {
+            lo[i]
+        } else if 0.0 > hi[i] {
+            hi[i]
+        } else {
+            0.0
+        }
+    })
+}
+
+/// Mutable controller state, caller-owned (`static`-friendly): `T` steps per episode,
+/// `N = T + 1` states, up to `M` disturbance samples, `NS` signals, formulas of `CAP` nodes.
+pub struct ControllerState<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const NS: usize,
+    const CAP: usize,
+> {
+    ready: bool,
+    t: usize,
+    init: LstmState<NH>,
+    lstm: LstmState<NH>,
+    history: [[f32; NX]; N],
+    signals: SignalSet<NS>,
+    head: HeadState<NH, NU>,
+    w: [[[f32; NU]; T]; M],
+    plan: [[f32; NU]; T],
+    rng: Option<Rng>,
+    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+}
+
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const NS: usize,
+    const CAP: usize,
+> ControllerState<NX, NU, NH, T, N, M, NS, CAP>
+{
+    const SHAPE_OK: () = assert!(N == T + 1 && T > 0 && M > 0, "need T > 0, N = T + 1, M > 0");
+
+    /// A state that must be [`Controller::reset`] before use (usable in a `static`).
+    pub const fn new() -> Self {
+        let () = Self::SHAPE_OK;
+        ControllerState {
+            ready: false,
+            t: 0,
+            init: LstmState::zeros(),
+            lstm: LstmState::zeros(),
+            history: [[0.0; NX]; N],
+            signals: SignalSet::new(),
+            head: HeadState::new(),
+            w: [[[0.0; NU]; T]; M],
+            plan: [[0.0; NU]; T],
+            rng: None,
+            buf: AdaptBuffers::new(),
+        }
+    }
+
+    /// States consumed so far this episode.
+    pub fn time(&self) -> usize {
+        self.t
+    }
+
+    /// The observed states so far.
+    pub fn history(&self) -> &[[f32; NX]] {
+        &self.history[..self.t]
+    }
+
+    /// The head in use (adapted, for TF*).
+    pub fn head(&self) -> &crate::nn::DenseParams<NH, NU> {
+        &self.head.head
+    }
+
+    /// The signals of the current environment.
+    pub fn signals(&self) -> &SignalSet<NS> {
+        &self.signals
+    }
+
+    /// The cached LSTM state after the observed history.
+    pub fn lstm_state(&self) -> &LstmState<NH> {
+        &self.lstm
+    }
+}
+
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const NS: usize,
+    const CAP: usize,
+> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The read-only controller configuration.
+pub struct Controller<
+    'a,
+    'w,
+    D,
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const CAP: usize,
+> {
+    /// The trained policy.
+    pub policy: &'a Policy<'w, NX, NU, NH>,
+    /// The plant model used for predictions.
+    pub dynamics: &'a D,
+    /// The specification.
+    pub formula: &'a Formula<CAP>,
+    /// How controls are chosen.
+    pub strategy: Strategy,
+    /// Adaptation settings (samples, optimiser, semantics); `max_steps` comes from
+    /// [`Strategy::TfStar`].
+    pub adapt: AdaptConfig,
+}
+
+impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, const CAP: usize>
+    Controller<'_, '_, D, NX, NU, NH, CAP>
+{
+    /// The documented safe control for a rejected state: full brake, wheel straight.
+    pub fn fallback(&self) -> [f32; NU] {
+        brake_straight(&self.policy.u_lo, &self.policy.u_hi)
+    }
+
+    /// Starts an episode: `init` is `(h0, c0)` from the encoder and init nets for this
+    /// environment and initial state, `signals` the spec's signals for this environment,
+    /// `seed` seeds the disturbance samples. The head returns to the trained one.
+    pub fn reset<const T: usize, const N: usize, const M: usize, const NS: usize>(
+        &self,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        init: &LstmState<NH>,
+        signals: &SignalSet<NS>,
+        seed: u64,
+    ) {
+        st.init = *init;
+        st.lstm = *init;
+        st.signals.clone_from(signals);
+        st.head.reset(self.policy.head);
+        st.rng = Some(Rng::new(seed));
+        st.t = 0;
+        st.ready = true;
+    }
+
+    /// Consumes the current state `x_t` and returns the control `u_t`.
+    pub fn step<const T: usize, const N: usize, const M: usize, const NS: usize>(
+        &self,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        x: &[f32; NX],
+    ) -> Result<([f32; NU], StepReport), StepError> {
+        if !st.ready {
+            return Err(StepError::NotReset);
+        }
+        if st.t >= T {
+            return Err(StepError::EpisodeOver);
+        }
+        self.dynamics.check_state(x).map_err(StepError::State)?;
+        let t = st.t;
+        let rollout = Rollout {
+            policy: self.policy,
+            dynamics: self.dynamics,
+        };
+        // One LSTM update per real step.
+        let mut gates = [[0.0; NH]; 4];
+        let xin = self.policy.input.apply(x);
+        self.policy
+            .lstm
+            .step_in_place(&xin, &mut st.lstm, &mut gates);
+        st.history[t] = *x;
+        let mut report = StepReport {
+            t: t as u16,
+            adapt: None,
+        };
+        let u = match self.strategy {
+            Strategy::OpenLoop => {
+                if t == 0 {
+                    let zero = [[0.0; NU]; T];
+                    rollout
+                        .forward(
+                            st.head.head.view(),
+                            Start::Cached {
+                                x: *x,
+                                state: &st.lstm,
+                            },
+                            &zero,
+                            None,
+                            &mut st.buf.tape,
+                            None,
+                        )
+                        .map_err(|e| StepError::Adapt(e.into()))?;
+                    for k in 0..T {
+                        st.plan[k] = st.buf.tape.head[k].u;
+                    }
+                }
+                st.plan[t]
+            }
+            Strategy::Tf => self.policy.control(st.head.head.view(), &st.lstm.h).u,
+            Strategy::TfStar(n) => {
+                let m = (self.adapt.samples as usize).min(M);
+                if m == 0 {
+                    return Err(StepError::Adapt(AdaptError::BadSampleCount));
+                }
+                let steps = T - t;
+                let std = self.dynamics.disturbance_std();
+                let rng = st.rng.get_or_insert_with(|| Rng::new(0));
+                for w in st.w[..m].iter_mut() {
+                    for wk in w[..steps].iter_mut() {
+                        for i in 0..NU {
+                            wk[i] = std[i] * rng.gaussian();
+                        }
+                    }
+                }
+                let est = Estimate {
+                    rollout,
+                    formula: self.formula,
+                    signals: &st.signals,
+                    start: Start::Cached {
+                        x: *x,
+                        state: &st.lstm,
+                    },
+                    history: &st.history[..t + 1],
+                    w: &st.w[..m],
+                    steps,
+                    mode: self.adapt.mode,
+                };
+                let cfg = AdaptConfig {
+                    max_steps: n,
+                    ..self.adapt
+                };
+                let r = adapt(&cfg, &est, &mut st.head, &mut st.buf).map_err(StepError::Adapt)?;
+                report.adapt = Some(r);
+                self.policy.control(st.head.head.view(), &st.lstm.h).u
+            }
+        };
+        if u.iter().any(|v| !v.is_finite()) {
+            return Err(StepError::NonFiniteControl);
+        }
+        st.t += 1;
+        Ok((u, report))
+    }
+}

@@ -1,0 +1,147 @@
+//! Robustness of a whole trajectory: states → signals (through the signal maps) → ρ(0), and the
+//! reverse path ∂ρ(0)/∂(every state).
+//!
+//! The trajectory the spec judges is the observed history `x_0 ..= x_t` followed by the
+//! predicted states `x̂_1 ..= x̂_K` of a rollout from `x_t`.
+
+use crate::stl::{Formula, Mode, SignalError, SignalSet, Signals, StlError, StlScratch};
+use core::fmt;
+
+/// Why a trajectory could not be judged.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum RobustnessError {
+    /// History plus prediction is empty or longer than the buffers (`N` states).
+    BadLength,
+    /// A signal map failed (component out of range).
+    Signal(SignalError),
+    /// The STL evaluation failed.
+    Stl(StlError),
+}
+
+impl fmt::Display for RobustnessError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RobustnessError::BadLength => f.write_str("trajectory is empty or too long"),
+            RobustnessError::Signal(e) => write!(f, "signal map: {e}"),
+            RobustnessError::Stl(e) => write!(f, "STL: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for RobustnessError {}
+
+impl From<SignalError> for RobustnessError {
+    fn from(e: SignalError) -> Self {
+        RobustnessError::Signal(e)
+    }
+}
+
+impl From<StlError> for RobustnessError {
+    fn from(e: StlError) -> Self {
+        RobustnessError::Stl(e)
+    }
+}
+
+/// Caller-owned buffers for judging trajectories of up to `N` states with `NS` signals and a
+/// formula of up to `CAP` nodes.
+pub struct TrajectoryBuffers<const NX: usize, const N: usize, const NS: usize, const CAP: usize> {
+    traj: [[f32; NX]; N],
+    sig: [[f32; N]; NS],
+    dsig: [[f32; N]; NS],
+    dstates: [[f32; NX]; N],
+    stl: StlScratch<CAP, N>,
+}
+
+impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize>
+    TrajectoryBuffers<NX, N, NS, CAP>
+{
+    /// Zeroed buffers (usable in a `static`).
+    pub const fn new() -> Self {
+        TrajectoryBuffers {
+            traj: [[0.0; NX]; N],
+            sig: [[0.0; N]; NS],
+            dsig: [[0.0; N]; NS],
+            dstates: [[0.0; NX]; N],
+            stl: StlScratch::new(),
+        }
+    }
+
+    /// Copies `history ⧺ predicted` and evaluates the signals; returns the length `n`.
+    fn load(
+        &mut self,
+        signals: &SignalSet<NS>,
+        history: &[[f32; NX]],
+        predicted: &[[f32; NX]],
+    ) -> Result<usize, RobustnessError> {
+        let n = history.len() + predicted.len();
+        if n == 0 || n > N || signals.len() > NS {
+            return Err(RobustnessError::BadLength);
+        }
+        self.traj[..history.len()].copy_from_slice(history);
+        self.traj[history.len()..n].copy_from_slice(predicted);
+        let ns = signals.len();
+        signals.eval_states(&self.traj[..n], &mut self.sig.as_flattened_mut()[..ns * n])?;
+        Ok(n)
+    }
+
+    /// The trajectory loaded by the last evaluation.
+    pub fn trajectory(&self, n: usize) -> &[[f32; NX]] {
+        &self.traj[..n.min(N)]
+    }
+}
+
+impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize> Default
+    for TrajectoryBuffers<NX, N, NS, CAP>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// ρ(0) of `history ⧺ predicted`.
+pub fn robustness<const NX: usize, const N: usize, const NS: usize, const CAP: usize>(
+    formula: &Formula<CAP>,
+    signals: &SignalSet<NS>,
+    history: &[[f32; NX]],
+    predicted: &[[f32; NX]],
+    mode: Mode,
+    buf: &mut TrajectoryBuffers<NX, N, NS, CAP>,
+) -> Result<f32, RobustnessError> {
+    let n = buf.load(signals, history, predicted)?;
+    let ns = signals.len();
+    let s = Signals::new(&buf.sig.as_flattened()[..ns * n], n)?;
+    Ok(formula.robustness(s, mode, &mut buf.stl.workspace())?)
+}
+
+/// ρ(0) of `history ⧺ predicted`, adding `scale · ∂ρ(0)/∂x̂_k` into `gx[k]` for the predicted
+/// states (`gx.len() == predicted.len() + 1`; `gx[0]`, the last history state, is left alone).
+pub fn robustness_grad<const NX: usize, const N: usize, const NS: usize, const CAP: usize>(
+    formula: &Formula<CAP>,
+    signals: &SignalSet<NS>,
+    history: &[[f32; NX]],
+    predicted: &[[f32; NX]],
+    mode: Mode,
+    scale: f32,
+    buf: &mut TrajectoryBuffers<NX, N, NS, CAP>,
+    gx: &mut [[f32; NX]],
+) -> Result<f32, RobustnessError> {
+    if gx.len() != predicted.len() + 1 {
+        return Err(RobustnessError::BadLength);
+    }
+    let n = buf.load(signals, history, predicted)?;
+    let ns = signals.len();
+    let s = Signals::new(&buf.sig.as_flattened()[..ns * n], n)?;
+    let dsig = &mut buf.dsig.as_flattened_mut()[..ns * n];
+    let rho = formula.gradient(s, mode, &mut buf.stl.workspace(), dsig)?;
+    let dst = &mut buf.dstates[..n];
+    dst.fill([0.0; NX]);
+    signals.vjp_states(&buf.traj[..n], dsig, dst)?;
+    let h = history.len();
+    for k in 1..gx.len() {
+        for i in 0..NX {
+            gx[k][i] += scale * dst[h + k - 1][i];
+        }
+    }
+    Ok(rho)
+}

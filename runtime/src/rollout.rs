@@ -1,0 +1,364 @@
+//! Unrolling the closed loop `LSTM → head → plant` to the horizon, with a tape for reverse mode.
+//!
+//! Step `k` of a rollout (starting from the real state `x̂₀ = x_t`):
+//!
+//! ```text
+//! s_k   = LSTM(std(src_k), s_{k-1})        (for k = 0 only when starting from the init state)
+//! u_k   = mid + half · tanh(W h_k + b)     (head)
+//! x̂_k+1 = f(src_k, actuate(u_k, w_k))      (plant under disturbance w_k)
+//! ```
+//!
+//! where `src_k = x̂_k`, or a demonstration state when the step is teacher-forced (imitation
+//! training with scheduled sampling). Online, the LSTM state after the observed history is
+//! cached, so a rollout starts from `s_0` and costs `K` head evaluations, `K` plant steps and
+//! `K − 1` LSTM updates.
+//!
+//! Two tape modes give bit-identical gradients: *full* keeps the LSTM gate activations of every
+//! step in a [`GateTape`]; *recompute* keeps only the states (in the [`Tape`]) and recomputes
+//! the gates during the backward pass — for the paper's NH = 128, T = 55 the whole tape is
+//! ≈ 61 KB.
+
+use crate::dynamics::Dynamics;
+use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState};
+use crate::policy::{HeadOut, Policy};
+use core::fmt;
+
+/// What a rollout needs to back-propagate: states, controls and LSTM states per step.
+///
+/// `T` is the largest number of steps, `N = T + 1` the number of states. Index `k + 1` of `h`
+/// and `c` is `s_k`, the LSTM state that produced `u_k`; index 0 is the initial state when the
+/// rollout started from it.
+#[derive(Clone, Debug)]
+pub struct Tape<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N: usize> {
+    steps: usize,
+    prefix: bool,
+    /// Predicted states `x̂_0 ..= x̂_K`.
+    pub x: [[f32; NX]; N],
+    /// Standardised LSTM input of each step.
+    pub xin: [[f32; NX]; T],
+    /// Head outputs (commanded controls and their tanh).
+    pub head: [HeadOut<NU>; T],
+    /// Disturbances applied at each step.
+    pub w: [[f32; NU]; T],
+    /// Applied controls `actuate(u_k, w_k)`.
+    pub ua: [[f32; NU]; T],
+    /// LSTM hidden states (see the type's docs for the indexing).
+    pub h: [[f32; NH]; N],
+    /// LSTM cell states.
+    pub c: [[f32; NH]; N],
+}
+
+impl<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N: usize>
+    Tape<NX, NU, NH, T, N>
+{
+    const SHAPE_OK: () = assert!(N == T + 1 && T > 0, "Tape: need T > 0 and N = T + 1");
+
+    /// An empty tape (usable in a `static`).
+    pub const fn new() -> Self {
+        let () = Self::SHAPE_OK;
+        Tape {
+            steps: 0,
+            prefix: false,
+            x: [[0.0; NX]; N],
+            xin: [[0.0; NX]; T],
+            head: [HeadOut {
+                u: [0.0; NU],
+                th: [0.0; NU],
+            }; T],
+            w: [[0.0; NU]; T],
+            ua: [[0.0; NU]; T],
+            h: [[0.0; NH]; N],
+            c: [[0.0; NH]; N],
+        }
+    }
+
+    /// Number of recorded steps `K`.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The predicted states `x̂_0 ..= x̂_K`.
+    pub fn states(&self) -> &[[f32; NX]] {
+        &self.x[..self.steps + 1]
+    }
+
+    /// The commanded control of step `k`.
+    pub fn control(&self, k: usize) -> Option<[f32; NU]> {
+        (k < self.steps).then(|| self.head[k].u)
+    }
+
+    /// The LSTM state `s_k` that produced `u_k`.
+    pub fn lstm_state(&self, k: usize) -> Option<LstmState<NH>> {
+        (k < self.steps).then(|| LstmState {
+            h: self.h[k + 1],
+            c: self.c[k + 1],
+        })
+    }
+}
+
+impl<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N: usize> Default
+    for Tape<NX, NU, NH, T, N>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Gate activations of every LSTM step, for the full tape mode (`16 · NH · T` bytes).
+#[derive(Clone, Debug)]
+pub struct GateTape<const NH: usize, const T: usize> {
+    /// `gates[k]`: the post-activation gates of the LSTM step that produced `s_k`.
+    pub gates: [Gates<NH>; T],
+}
+
+impl<const NH: usize, const T: usize> GateTape<NH, T> {
+    /// All zeros (usable in a `static`).
+    pub const fn new() -> Self {
+        GateTape {
+            gates: [[[0.0; NH]; 4]; T],
+        }
+    }
+}
+
+impl<const NH: usize, const T: usize> Default for GateTape<NH, T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Where a rollout starts.
+#[derive(Clone, Copy, Debug)]
+pub enum Start<'s, const NX: usize, const NH: usize> {
+    /// Online: `state` is the LSTM state after consuming the real state `x`.
+    Cached {
+        /// The current real state.
+        x: [f32; NX],
+        /// The cached LSTM state after consuming `x`.
+        state: &'s LstmState<NH>,
+    },
+    /// From the encoder's initial state, before the LSTM consumed `x` (training, and the first
+    /// real step); the tape then records the LSTM step that consumes `x`.
+    Initial {
+        /// The initial real state.
+        x: [f32; NX],
+        /// `(h0, c0)` from the init nets.
+        init: &'s LstmState<NH>,
+    },
+}
+
+/// Teacher forcing: step `k` starts from `states[k]` instead of the predicted state when
+/// `forced[k]` is true.
+#[derive(Clone, Copy, Debug)]
+pub struct Teacher<'t, const NX: usize> {
+    /// Demonstration states, one per step (at least as many as the rollout's steps).
+    pub states: &'t [[f32; NX]],
+    /// Which steps are forced.
+    pub forced: &'t [bool],
+}
+
+impl<const NX: usize> Teacher<'_, NX> {
+    fn source(&self, k: usize) -> Option<&[f32; NX]> {
+        match self.forced.get(k) {
+            Some(true) => self.states.get(k),
+            _ => None,
+        }
+    }
+}
+
+/// Why a rollout could not run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum RolloutError {
+    /// More steps than the tape holds, or fewer teacher states than steps.
+    TooManySteps,
+    /// Seed or output buffers whose lengths do not match the tape.
+    LengthMismatch,
+}
+
+impl fmt::Display for RolloutError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            RolloutError::TooManySteps => "more rollout steps than the tape holds",
+            RolloutError::LengthMismatch => "buffer lengths do not match the rollout",
+        })
+    }
+}
+
+impl core::error::Error for RolloutError {}
+
+/// Where the backward pass accumulates parameter gradients (each optional).
+pub struct Grads<'g, const NX: usize, const NU: usize, const NH: usize> {
+    /// Head gradient.
+    pub head: Option<&'g mut DenseParams<NH, NU>>,
+    /// LSTM gradient (training only).
+    pub lstm: Option<&'g mut LstmParams<NX, NH>>,
+}
+
+impl<const NX: usize, const NU: usize, const NH: usize> Grads<'_, NX, NU, NH> {
+    /// No parameter gradients (state adjoints only).
+    pub fn none() -> Self {
+        Grads {
+            head: None,
+            lstm: None,
+        }
+    }
+}
+
+/// A policy in closed loop with a plant.
+#[derive(Clone, Copy, Debug)]
+pub struct Rollout<'a, 'w, D, const NX: usize, const NU: usize, const NH: usize> {
+    /// The policy (LSTM, standardisation, control box).
+    pub policy: &'a Policy<'w, NX, NU, NH>,
+    /// The plant.
+    pub dynamics: &'a D,
+}
+
+impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
+    Rollout<'_, '_, D, NX, NU, NH>
+{
+    /// Unrolls `w.len()` steps from `start` under disturbances `w` with head `head`, recording
+    /// the tape (and the gates, in full mode).
+    pub fn forward<const T: usize, const N: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        start: Start<'_, NX, NH>,
+        w: &[[f32; NU]],
+        teacher: Option<&Teacher<'_, NX>>,
+        tape: &mut Tape<NX, NU, NH, T, N>,
+        mut gates: Option<&mut GateTape<NH, T>>,
+    ) -> Result<(), RolloutError> {
+        let steps = w.len();
+        if steps > T || teacher.is_some_and(|t| t.states.len() < steps) {
+            return Err(RolloutError::TooManySteps);
+        }
+        let lstm = self.policy.lstm;
+        let mut scratch: Gates<NH> = [[0.0; NH]; 4];
+        let (x0, prefix) = match start {
+            Start::Cached { x, state } => {
+                tape.h[1] = state.h;
+                tape.c[1] = state.c;
+                (x, false)
+            }
+            Start::Initial { x, init } => {
+                tape.h[0] = init.h;
+                tape.c[0] = init.c;
+                (x, true)
+            }
+        };
+        tape.steps = steps;
+        tape.prefix = prefix;
+        tape.x[0] = x0;
+        for k in 0..steps {
+            let src = *teacher.and_then(|t| t.source(k)).unwrap_or(&tape.x[k]);
+            if k > 0 || prefix {
+                let xin = self.policy.input.apply(&src);
+                tape.xin[k] = xin;
+                let g = match gates.as_deref_mut() {
+                    Some(gt) => &mut gt.gates[k],
+                    None => &mut scratch,
+                };
+                let prev = LstmState {
+                    h: tape.h[k],
+                    c: tape.c[k],
+                };
+                let mut next = LstmState::zeros();
+                lstm.step(&xin, &prev, &mut next, g);
+                tape.h[k + 1] = next.h;
+                tape.c[k + 1] = next.c;
+            }
+            let out = self.policy.control(head, &tape.h[k + 1]);
+            let ua = self.dynamics.actuate(&out.u, &w[k]);
+            tape.head[k] = out;
+            tape.w[k] = w[k];
+            tape.ua[k] = ua;
+            tape.x[k + 1] = self.dynamics.step(&src, &ua);
+        }
+        Ok(())
+    }
+
+    /// Reverse mode through a recorded rollout.
+    ///
+    /// `gx[k]` holds on entry the adjoint of `x̂_k` from the loss (k = 0..=K; `gx[0]` is
+    /// ignored) and on return the total adjoints (`gx[0]`: of the start state `x`); `gu[k]`
+    /// (optional) is a loss adjoint on the commanded control `u_k`. Parameter gradients are
+    /// accumulated into `grads`. Returns the adjoint of the initial LSTM state for a rollout
+    /// started with [`Start::Initial`] (zero otherwise). `gates` must be the gate tape of the
+    /// forward pass in full mode, `None` in recompute mode; the gradients are bit-identical.
+    pub fn backward<const T: usize, const N: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        tape: &Tape<NX, NU, NH, T, N>,
+        gates: Option<&GateTape<NH, T>>,
+        teacher: Option<&Teacher<'_, NX>>,
+        gx: &mut [[f32; NX]],
+        gu: Option<&[[f32; NU]]>,
+        mut grads: Grads<'_, NX, NU, NH>,
+    ) -> Result<LstmState<NH>, RolloutError> {
+        let steps = tape.steps;
+        if gx.len() != steps + 1 || gu.is_some_and(|g| g.len() < steps) {
+            return Err(RolloutError::LengthMismatch);
+        }
+        gx[0] = [0.0; NX];
+        let lstm = self.policy.lstm;
+        let mut d = LstmState::<NH>::zeros();
+        let mut dz: Gates<NH> = [[0.0; NH]; 4];
+        let mut regates: Gates<NH> = [[0.0; NH]; 4];
+        for k in (0..steps).rev() {
+            let forced = teacher.and_then(|t| t.source(k));
+            let src = *forced.unwrap_or(&tape.x[k]);
+            // Plant: x̂_{k+1} = f(src_k, ua_k).
+            let (dsrc, dua) = self.dynamics.step_vjp(&src, &tape.ua[k], &gx[k + 1]);
+            let mut du = self.dynamics.actuate_vjp(&tape.head[k].u, &tape.w[k], &dua);
+            if let Some(gu) = gu {
+                for i in 0..NU {
+                    du[i] += gu[k][i];
+                }
+            }
+            // Head: u_k from h_k; adds into d.h, the adjoint of s_k.
+            self.policy.control_vjp(
+                head,
+                &tape.h[k + 1],
+                &tape.head[k],
+                &du,
+                &mut d.h,
+                grads.head.as_deref_mut(),
+            );
+            let mut dsrc_total = dsrc;
+            // LSTM step that produced s_k from s_{k-1} with input std(src_k).
+            if k > 0 || tape.prefix {
+                let prev = LstmState {
+                    h: tape.h[k],
+                    c: tape.c[k],
+                };
+                let g = match gates {
+                    Some(gt) => &gt.gates[k],
+                    None => {
+                        lstm.gates(&tape.xin[k], &prev.h, &mut regates);
+                        &regates
+                    }
+                };
+                let mut dxin = [0.0; NX];
+                lstm.vjp(
+                    &tape.xin[k],
+                    &prev,
+                    g,
+                    &tape.c[k + 1],
+                    &mut d,
+                    Some(&mut dxin),
+                    grads.lstm.as_deref_mut(),
+                    &mut dz,
+                );
+                self.policy.input.vjp_acc(&dxin, &mut dsrc_total);
+            } else {
+                // s_0 was given (cached): nothing flows further back.
+                d = LstmState::zeros();
+            }
+            if forced.is_none() {
+                for i in 0..NX {
+                    gx[k][i] += dsrc_total[i];
+                }
+            }
+        }
+        Ok(if tape.prefix { d } else { LstmState::zeros() })
+    }
+}

@@ -1,0 +1,350 @@
+//! End-to-end gradients of the closed loop against finite differences: ∂E[ρ]/∂head (smooth,
+//! and exact away from kinks), ∂loss/∂(LSTM, head, initial state) with teacher forcing and
+//! control seeds, and full vs recompute tapes.
+
+mod closed_loop;
+
+use closed_loop::*;
+use tfstl::adapt::{AdaptBuffers, Estimate};
+use tfstl::dynamics::Bicycle;
+use tfstl::nn::{DenseParams, LstmParams, LstmState, ParamSet};
+use tfstl::robustness::{TrajectoryBuffers, robustness, robustness_grad};
+use tfstl::rollout::{GateTape, Grads, Rollout, Start, Tape, Teacher};
+use tfstl::stl::Mode;
+
+/// Tolerances, `|analytic − fd| ≤ ATOL + RTOL · |fd|`, for f32 evaluations differenced at `H`.
+const H: f32 = 2e-3;
+const ATOL: f64 = 3e-3;
+const RTOL: f64 = 3e-2;
+
+type Buf = AdaptBuffers<NX, NU, NH, T, N, NS, CAP>;
+
+/// An observed history of `t + 1` states from a zero-disturbance closed loop, and the cached
+/// LSTM state after it.
+fn history(w: &Weights, t: usize) -> (Vec<[f32; NX]>, LstmState<NH>) {
+    let p = w.policy();
+    let mut s = lstm_state(7);
+    let mut x = x0();
+    let mut hist = vec![];
+    let mut gates = [[0.0; NH]; 4];
+    for k in 0..=t {
+        p.lstm.step_in_place(&p.input.apply(&x), &mut s, &mut gates);
+        hist.push(x);
+        if k < t {
+            let u = p.control(w.head.view(), &s.h).u;
+            x = tfstl::dynamics::Dynamics::step(&Bicycle::PAPER, &x, &u);
+        }
+    }
+    (hist, s)
+}
+
+fn check(what: &str, got: &[f32], fd: &[(f64, f64, f64)], skip_kinks: bool) -> usize {
+    let mut checked = 0;
+    for (k, (&g, &(c, fwd, bwd))) in got.iter().zip(fd).enumerate() {
+        if skip_kinks && (fwd - bwd).abs() > ATOL + RTOL * c.abs() {
+            continue;
+        }
+        checked += 1;
+        let err = (g as f64 - c).abs();
+        assert!(
+            err <= ATOL + RTOL * c.abs(),
+            "{what}[{k}]: analytic {g}, fd {c} (err {err:.2e})"
+        );
+    }
+    checked
+}
+
+fn head_gradient(mode: Mode, t: usize, skip_kinks: bool) -> usize {
+    head_gradient_with(mode, t, skip_kinks, None)
+}
+
+fn head_gradient_with(mode: Mode, t: usize, skip_kinks: bool, bias: Option<[f32; NU]>) -> usize {
+    let mut w = Weights::random(11);
+    if let Some(b) = bias {
+        w.head.b = b;
+    }
+    let policy = w.policy();
+    let (hist, s) = history(&w, t);
+    let signals = signals();
+    let formula = formula();
+    let dist = disturbances(5);
+    let est = Estimate {
+        rollout: Rollout {
+            policy: &policy,
+            dynamics: &Bicycle::PAPER,
+        },
+        formula: &formula,
+        signals: &signals,
+        start: Start::Cached {
+            x: hist[t],
+            state: &s,
+        },
+        history: &hist,
+        w: &dist,
+        steps: T - t,
+        mode,
+    };
+    let mut buf = Box::new(Buf::new());
+    let mut grad = DenseParams::zeros();
+    let rho = est
+        .value_and_grad(w.head.view(), &mut buf, None, &mut grad)
+        .unwrap();
+    assert_eq!(rho, est.value(w.head.view(), &mut buf).unwrap());
+    let fd = fd_params(&w.head, H, |h| {
+        est.value(h.view(), &mut buf).unwrap() as f64
+    });
+    let mut checked = 0;
+    for i in 0..2 {
+        checked += check(
+            &format!("head tensor {i}"),
+            grad.tensor(i),
+            &fd[i],
+            skip_kinks,
+        );
+    }
+    assert!(grad.all_finite() && grad.tensor(0).iter().any(|g| *g != 0.0));
+    checked
+}
+
+#[test]
+fn expected_robustness_head_gradient_smooth() {
+    for t in [0, 3, 9] {
+        assert_eq!(head_gradient(Mode::Smooth { beta: 4.0 }, t, false), 18);
+    }
+}
+
+#[test]
+fn expected_robustness_head_gradient_exact_away_from_kinks() {
+    let checked: usize = [0, 3, 9]
+        .iter()
+        .map(|&t| head_gradient(Mode::Exact, t, true))
+        .sum();
+    assert!(
+        checked >= 27,
+        "only {checked} of 54 components were away from kinks"
+    );
+}
+
+#[test]
+fn head_gradient_through_control_clamping() {
+    // Steering near its bound: the disturbance pushes it out of the box on some steps, where
+    // the clamp passes no gradient.
+    for t in [0, 4] {
+        assert_eq!(
+            head_gradient_with(Mode::Smooth { beta: 4.0 }, t, false, Some([0.2, 1.6])),
+            18
+        );
+    }
+}
+
+#[test]
+fn full_and_recompute_tapes_give_identical_gradients() {
+    let w = Weights::random(3);
+    let policy = w.policy();
+    let (hist, s) = history(&w, 2);
+    let signals = signals();
+    let formula = formula();
+    let dist = disturbances(9);
+    for mode in [Mode::Exact, Mode::Smooth { beta: 3.0 }] {
+        let est = Estimate {
+            rollout: Rollout {
+                policy: &policy,
+                dynamics: &Bicycle::PAPER,
+            },
+            formula: &formula,
+            signals: &signals,
+            start: Start::Cached {
+                x: hist[2],
+                state: &s,
+            },
+            history: &hist,
+            w: &dist,
+            steps: T - 2,
+            mode,
+        };
+        let mut buf = Box::new(Buf::new());
+        let mut gates = Box::new(GateTape::<NH, T>::new());
+        let (mut g1, mut g2) = (DenseParams::zeros(), DenseParams::zeros());
+        let r1 = est
+            .value_and_grad(w.head.view(), &mut buf, None, &mut g1)
+            .unwrap();
+        let r2 = est
+            .value_and_grad(w.head.view(), &mut buf, Some(&mut gates), &mut g2)
+            .unwrap();
+        assert_eq!(r1.to_bits(), r2.to_bits());
+        for i in 0..2 {
+            let a: Vec<u32> = g1.tensor(i).iter().map(|v| v.to_bits()).collect();
+            let b: Vec<u32> = g2.tensor(i).iter().map(|v| v.to_bits()).collect();
+            assert_eq!(a, b);
+        }
+    }
+}
+
+/// A training-style loss over a rollout from the initial state, with teacher forcing:
+/// smooth ρ + 0.3·Σ|x̂ − demo|² + 0.2·Σ|u − demo_u|².
+struct Training {
+    w: Weights,
+    demo: Vec<[f32; NX]>,
+    demo_u: Vec<[f32; NU]>,
+    forced: Vec<bool>,
+    dist: [[f32; NU]; T],
+}
+
+impl Training {
+    fn new() -> Self {
+        let w = Weights::random(21);
+        let (demo, _) = history(&Weights::random(22), T);
+        let demo_u = (0..T).map(|k| [0.3 * (k as f32).sin(), 0.05]).collect();
+        let forced = (0..T).map(|k| k % 3 == 1).collect();
+        Training {
+            w,
+            demo,
+            demo_u,
+            forced,
+            dist: disturbances(4)[0],
+        }
+    }
+
+    fn loss(
+        &self,
+        lstm: &LstmParams<NX, NH>,
+        head: &DenseParams<NH, NU>,
+        init: &LstmState<NH>,
+        grads: Option<(
+            &mut LstmParams<NX, NH>,
+            &mut DenseParams<NH, NU>,
+            &mut LstmState<NH>,
+        )>,
+    ) -> f64 {
+        let mut policy = self.w.policy();
+        policy.lstm = lstm.view();
+        let r = Rollout {
+            policy: &policy,
+            dynamics: &Bicycle::PAPER,
+        };
+        let teacher = Teacher {
+            states: &self.demo,
+            forced: &self.forced,
+        };
+        let mut tape = Box::new(Tape::<NX, NU, NH, T, N>::new());
+        let start = Start::Initial {
+            x: self.demo[0],
+            init,
+        };
+        r.forward(
+            head.view(),
+            start,
+            &self.dist,
+            Some(&teacher),
+            &mut tape,
+            None,
+        )
+        .unwrap();
+        let mode = Mode::Smooth { beta: 3.0 };
+        let mut buf = Box::new(TrajectoryBuffers::<NX, N, NS, CAP>::new());
+        let pred = &tape.states()[1..];
+        let mut loss = robustness(
+            &formula(),
+            &signals(),
+            &[self.demo[0]],
+            pred,
+            mode,
+            &mut buf,
+        )
+        .unwrap() as f64;
+        for k in 1..=T {
+            for i in 0..NX {
+                loss += 0.3 * ((tape.x[k][i] - self.demo[k][i]) as f64).powi(2);
+            }
+        }
+        for k in 0..T {
+            for i in 0..NU {
+                loss += 0.2 * ((tape.head[k].u[i] - self.demo_u[k][i]) as f64).powi(2);
+            }
+        }
+        if let Some((gl, gh, gi)) = grads {
+            let mut gx = vec![[0.0f32; NX]; T + 1];
+            robustness_grad(
+                &formula(),
+                &signals(),
+                &[self.demo[0]],
+                pred,
+                mode,
+                1.0,
+                &mut buf,
+                &mut gx,
+            )
+            .unwrap();
+            for k in 1..=T {
+                for i in 0..NX {
+                    gx[k][i] += 0.6 * (tape.x[k][i] - self.demo[k][i]);
+                }
+            }
+            let gu: Vec<[f32; NU]> = (0..T)
+                .map(|k| core::array::from_fn(|i| 0.4 * (tape.head[k].u[i] - self.demo_u[k][i])))
+                .collect();
+            *gi = r
+                .backward(
+                    head.view(),
+                    &tape,
+                    None,
+                    Some(&teacher),
+                    &mut gx,
+                    Some(&gu),
+                    Grads {
+                        head: Some(gh),
+                        lstm: Some(gl),
+                    },
+                )
+                .unwrap();
+        }
+        loss
+    }
+}
+
+#[test]
+fn all_parameter_gradients_with_teacher_forcing() {
+    let tr = Training::new();
+    let init = lstm_state(31);
+    let mut gl = Box::new(LstmParams::zeros());
+    let mut gh = DenseParams::zeros();
+    let mut gi = LstmState::zeros();
+    tr.loss(
+        &tr.w.lstm,
+        &tr.w.head,
+        &init,
+        Some((&mut gl, &mut gh, &mut gi)),
+    );
+
+    let fd_l = fd_params(&*tr.w.lstm, H, |l| tr.loss(l, &tr.w.head, &init, None));
+    for i in 0..LstmParams::<NX, NH>::TENSORS {
+        check(&format!("lstm tensor {i}"), gl.tensor(i), &fd_l[i], false);
+    }
+    let fd_h = fd_params(&tr.w.head, H, |h| tr.loss(&tr.w.lstm, h, &init, None));
+    for i in 0..2 {
+        check(&format!("head tensor {i}"), gh.tensor(i), &fd_h[i], false);
+    }
+    // The initial state, as two parameter-like vectors.
+    for which in 0..2 {
+        for j in 0..NH {
+            let mut p = init;
+            let mut m = init;
+            let (vp, vm) = if which == 0 {
+                (&mut p.h[j], &mut m.h[j])
+            } else {
+                (&mut p.c[j], &mut m.c[j])
+            };
+            *vp += H;
+            *vm -= H;
+            let fd = (tr.loss(&tr.w.lstm, &tr.w.head, &p, None)
+                - tr.loss(&tr.w.lstm, &tr.w.head, &m, None))
+                / (2.0 * H as f64);
+            let g = if which == 0 { gi.h[j] } else { gi.c[j] };
+            let err = (g as f64 - fd).abs();
+            assert!(
+                err <= ATOL + RTOL * fd.abs(),
+                "init[{which}][{j}]: {g} vs {fd}"
+            );
+        }
+    }
+}
