@@ -1,0 +1,182 @@
+//! Online adaptation (Algorithm 2): it raises E[ρ] on a violating prediction, stops early when
+//! the prediction is satisfied, and undoes a step whose gradient is not finite.
+
+mod closed_loop;
+
+use closed_loop::*;
+use tfstl::adapt::{AdaptBuffers, AdaptConfig, Estimate, HeadState, adapt};
+use tfstl::dynamics::{Bicycle, Dynamics, StateError};
+use tfstl::nn::ParamSet;
+use tfstl::optim::{Optimizer, Sgd};
+use tfstl::rollout::{Rollout, Start};
+use tfstl::stl::Mode;
+
+type Buf = AdaptBuffers<NX, NU, NH, T, N, NS, CAP>;
+
+/// The bicycle, except that its VJP returns NaN: a forced non-finite gradient.
+struct NanVjp;
+
+impl Dynamics<4, 2> for NanVjp {
+    fn dt(&self) -> f32 {
+        Bicycle::PAPER.dt()
+    }
+    fn control_bounds(&self) -> ([f32; 2], [f32; 2]) {
+        Bicycle::PAPER.control_bounds()
+    }
+    fn disturbance_std(&self) -> [f32; 2] {
+        Bicycle::PAPER.disturbance_std()
+    }
+    fn step(&self, x: &[f32; 4], u: &[f32; 2]) -> [f32; 4] {
+        Bicycle::PAPER.step(x, u)
+    }
+    fn step_vjp(&self, _: &[f32; 4], _: &[f32; 2], _: &[f32; 4]) -> ([f32; 4], [f32; 2]) {
+        ([f32::NAN; 4], [f32::NAN; 2])
+    }
+    fn check_state(&self, x: &[f32; 4]) -> Result<(), StateError> {
+        Bicycle::PAPER.check_state(x)
+    }
+}
+
+fn run<D: Dynamics<4, 2>>(
+    dynamics: &D,
+    cfg: &AdaptConfig,
+) -> (tfstl::adapt::AdaptReport, Box<HeadState<NH, NU>>, Weights) {
+    let w = Weights::random(11);
+    let policy = w.policy();
+    let s = lstm_state(7);
+    let signals = signals();
+    let formula = formula();
+    let dist = disturbances(5);
+    let est = Estimate {
+        rollout: Rollout {
+            policy: &policy,
+            dynamics,
+        },
+        formula: &formula,
+        signals: &signals,
+        start: Start::Cached { x: x0(), state: &s },
+        history: &[x0()],
+        w: &dist,
+        steps: T,
+        mode: cfg.mode,
+    };
+    let mut head = Box::new(HeadState::new());
+    head.reset(w.head.view());
+    let mut buf = Box::new(Buf::new());
+    let r = adapt(cfg, &est, &mut head, &mut buf).unwrap();
+    (r, head, w)
+}
+
+#[test]
+fn three_steps_raise_expected_robustness() {
+    for mode in [Mode::Exact, Mode::Smooth { beta: 4.0 }] {
+        let cfg = AdaptConfig {
+            samples: M as u16,
+            max_steps: 3,
+            mode,
+            ..Default::default()
+        };
+        let (r, head, w) = run(&Bicycle::PAPER, &cfg);
+        assert!(
+            r.rho_before < 0.0,
+            "the constructed case must violate: {r:?}"
+        );
+        assert_eq!(r.steps, 3, "{r:?}");
+        assert!(!r.reverted);
+        assert!(r.rho_after > r.rho_before, "{mode:?}: {r:?}");
+        assert_ne!(head.head, w.head);
+    }
+}
+
+#[test]
+fn a_larger_step_raises_it_more_and_sgd_works_too() {
+    let small = AdaptConfig {
+        samples: M as u16,
+        max_steps: 3,
+        ..Default::default()
+    };
+    let big = AdaptConfig {
+        optimizer: Optimizer::Adam(tfstl::optim::Adam {
+            lr: 2e-2,
+            ..Default::default()
+        }),
+        ..small
+    };
+    let (rs, ..) = run(&Bicycle::PAPER, &small);
+    let (rb, ..) = run(&Bicycle::PAPER, &big);
+    assert!(rb.rho_after > rs.rho_after, "{rs:?} vs {rb:?}");
+    let sgd = AdaptConfig {
+        optimizer: Optimizer::Sgd(Sgd {
+            lr: 1e-3,
+            ..Default::default()
+        }),
+        ..small
+    };
+    let (r, ..) = run(&Bicycle::PAPER, &sgd);
+    assert!(r.rho_after > r.rho_before, "{r:?}");
+}
+
+#[test]
+fn no_step_when_the_prediction_is_satisfied() {
+    // A spec every trajectory satisfies: V < 100.
+    let w = Weights::random(11);
+    let policy = w.policy();
+    let s = lstm_state(7);
+    let signals = signals();
+    let mut formula = tfstl::stl::Formula::<CAP>::new();
+    let p = formula.pred(1, tfstl::stl::Cmp::Lt, 100.0).unwrap();
+    formula.always(tfstl::stl::Interval::ALL, p).unwrap();
+    let dist = disturbances(5);
+    let est = Estimate {
+        rollout: Rollout {
+            policy: &policy,
+            dynamics: &Bicycle::PAPER,
+        },
+        formula: &formula,
+        signals: &signals,
+        start: Start::Cached { x: x0(), state: &s },
+        history: &[x0()],
+        w: &dist,
+        steps: T,
+        mode: Mode::Exact,
+    };
+    let mut head = Box::new(HeadState::new());
+    head.reset(w.head.view());
+    let mut buf = Box::new(Buf::new());
+    let r = adapt(&AdaptConfig::default(), &est, &mut head, &mut buf).unwrap();
+    assert!(r.rho_before > 0.0);
+    assert_eq!((r.steps, r.reverted, r.rho_after), (0, false, r.rho_before));
+    assert_eq!(head.head, w.head);
+}
+
+#[test]
+fn a_non_finite_gradient_is_reverted() {
+    let cfg = AdaptConfig {
+        samples: M as u16,
+        max_steps: 3,
+        ..Default::default()
+    };
+    let (r, head, w) = run(&NanVjp, &cfg);
+    assert!(r.rho_before < 0.0);
+    assert!(r.reverted);
+    assert_eq!(r.steps, 0);
+    assert_eq!(r.rho_after, r.rho_before);
+    for i in 0..2 {
+        let a: Vec<u32> = head.head.tensor(i).iter().map(|v| v.to_bits()).collect();
+        let b: Vec<u32> = w.head.tensor(i).iter().map(|v| v.to_bits()).collect();
+        assert_eq!(a, b, "the head must be the last good one, bit for bit");
+    }
+}
+
+#[test]
+fn reset_restores_the_trained_head() {
+    let cfg = AdaptConfig {
+        samples: M as u16,
+        max_steps: 3,
+        ..Default::default()
+    };
+    let (_, mut head, w) = run(&Bicycle::PAPER, &cfg);
+    assert_ne!(head.head, w.head);
+    head.reset(w.head.view());
+    assert_eq!(head.head, w.head);
+}

@@ -1,0 +1,49 @@
+//! `Controller::step` with adaptation (TF*-3, forced to take its steps) allocates nothing.
+
+mod closed_loop;
+
+use closed_loop::*;
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+use std::alloc::System;
+use tfstl::adapt::AdaptConfig;
+use tfstl::controller::{Controller, ControllerState, Strategy};
+use tfstl::dynamics::{Bicycle, Dynamics};
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+#[test]
+fn step_with_adaptation_allocates_nothing() {
+    let w = Weights::random(11);
+    let policy = w.policy();
+    let formula = formula();
+    let signals = signals();
+    let init = lstm_state(7);
+    let ctl = Controller {
+        policy: &policy,
+        dynamics: &Bicycle::PAPER,
+        formula: &formula,
+        strategy: Strategy::TfStar(3),
+        adapt: AdaptConfig {
+            samples: M as u16,
+            ..Default::default()
+        },
+    };
+    let mut st = Box::new(ControllerState::<NX, NU, NH, T, N, M, NS, CAP>::new());
+    ctl.reset(&mut st, &init, &signals, 1);
+    let mut x = x0();
+    let mut adapted = 0;
+    let region = Region::new(GLOBAL);
+    for _ in 0..T {
+        let (u, r) = ctl.step(&mut st, &x).unwrap();
+        adapted += r.adapt.map_or(0, |a| a.steps as usize);
+        x = Bicycle::PAPER.step(&x, &Bicycle::PAPER.actuate(&u, &[0.0, 0.0]));
+    }
+    let stats = region.change();
+    assert_eq!(
+        (stats.allocations, stats.reallocations),
+        (0, 0),
+        "Controller::step allocated"
+    );
+    assert!(adapted > 0, "the episode must exercise adaptation");
+}
