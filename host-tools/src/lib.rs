@@ -2,3 +2,28 @@
 //!
 //! Every command's logic lives in a module here; `main.rs` only parses arguments, calls into the
 //! library and turns errors into one line on stderr with exit status 2.
+
+pub mod signal_csv;
+pub mod spec;
+pub mod spec_cmd;
+pub mod spec_eval;
+
+/// How a command that ran to completion came out. Errors (bad input, unreadable files) are
+/// not outcomes: the binary reports them with exit status 2.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Done; or checked and passed (exit status 0).
+    Pass,
+    /// Checked and failed, e.g. a latency over its deadline (exit status 1).
+    Fail,
+}
+
+impl Outcome {
+    /// The process exit status: 0 for [`Outcome::Pass`], 1 for [`Outcome::Fail`].
+    pub fn exit_status(self) -> u8 {
+        match self {
+            Outcome::Pass => 0,
+            Outcome::Fail => 1,
+        }
+    }
+}

@@ -1,11 +1,193 @@
 //! The `tfstl` command-line tool: a thin layer over the `tfstl_tools` library.
-use clap::Parser;
+//!
+//! Exit status: 0 done / passed, 1 checked and failed, 2 bad input or any other error (one
+//! line on stderr, never a Rust panic message).
 
-/// tfstl host tools.
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand};
+use std::io::{self, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tfstl_tools::Outcome;
+use tfstl_tools::spec_cmd::{self, EvalOptions, SpecInput};
+
+/// Exit status for errors (bad input, unreadable files, internal errors).
+const EXIT_ERROR: u8 = 2;
+
+/// tfstl host tools: STL specs, and (later) conversion, training, simulation, latency checks.
 #[derive(Parser)]
 #[command(name = "tfstl", version, about)]
-enum Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
 
-fn main() {
-    let _ = Cli::parse();
+#[derive(Subcommand)]
+enum Command {
+    /// STL specifications: check them, evaluate robustness on recorded signals.
+    #[command(subcommand)]
+    Spec(SpecCommand),
+    /// Panics on purpose, so tests can check that the panic hook reports one line.
+    #[command(hide = true)]
+    InternalPanic,
+}
+
+#[derive(Subcommand)]
+enum SpecCommand {
+    /// Parse a spec; print its canonical form, depth, horizon and the signals it reads.
+    Check(CheckArgs),
+    /// Robustness ρ of a spec on signals from a CSV file (header row of signal names).
+    Eval(EvalArgs),
+}
+
+/// The spec, inline or from a file.
+#[derive(Args)]
+#[group(required = true, multiple = false)]
+struct SpecArg {
+    /// Spec text, e.g. 'G[0,10] (V < 2) & F d_goal < 0'.
+    #[arg(long, value_name = "TEXT")]
+    spec: Option<String>,
+    /// Read the spec text from a file.
+    #[arg(long, value_name = "PATH")]
+    spec_file: Option<PathBuf>,
+}
+
+impl SpecArg {
+    fn input(self) -> SpecInput {
+        match (self.spec, self.spec_file) {
+            (Some(t), _) => SpecInput::Text(t),
+            (None, Some(p)) => SpecInput::File(p),
+            // clap's group makes exactly one of them present.
+            (None, None) => SpecInput::Text(String::new()),
+        }
+    }
+}
+
+#[derive(Args)]
+struct CheckArgs {
+    #[command(flatten)]
+    spec: SpecArg,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[command(flatten)]
+    spec: SpecArg,
+    /// CSV file: a header row of signal names, then one row per sample.
+    #[arg(long, value_name = "FILE")]
+    signals: PathBuf,
+    /// Smooth (log-sum-exp) semantics at temperature BETA instead of exact min/max.
+    #[arg(long, value_name = "BETA", value_parser = parse_beta)]
+    smooth: Option<f32>,
+    /// Print one JSON object: {"rho", "trace", "grad"} (and "explain" with --explain).
+    #[arg(long)]
+    json: bool,
+    /// Explain which predicate and sample decide ρ(0) (exact semantics).
+    #[arg(long)]
+    explain: bool,
+}
+
+fn parse_beta(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(b) if b.is_finite() && b > 0.0 => Ok(b),
+        _ => Err(format!("expected a finite number > 0, found `{s}`")),
+    }
+}
+
+fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
+    Ok(match cli.command {
+        Command::Spec(SpecCommand::Check(a)) => spec_cmd::check(&a.spec.input(), out)?,
+        Command::Spec(SpecCommand::Eval(a)) => {
+            let opts = EvalOptions {
+                smooth: a.smooth,
+                json: a.json,
+                explain: a.explain,
+            };
+            spec_cmd::eval(&a.spec.input(), &a.signals, &opts, out)?
+        }
+        Command::InternalPanic => panic!("internal-panic was asked for"),
+    })
+}
+
+/// Joins a message onto one line.
+fn one_line(s: &str) -> String {
+    s.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Turns any panic into one line on stderr and exit status 2.
+fn install_panic_hook() {
+    std::panic::set_hook(Box::new(|info| {
+        let payload = info.payload();
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_owned())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".to_owned());
+        let at = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        let _ = writeln!(
+            io::stderr(),
+            "error: internal error: {}{at} (please report this)",
+            one_line(&msg)
+        );
+        std::process::exit(EXIT_ERROR as i32);
+    }));
+}
+
+/// A clap usage error as one line; help and version go through clap unchanged.
+fn clap_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            ExitCode::from(e.exit_code().clamp(0, 255) as u8)
+        }
+        _ => {
+            let text = e.render().to_string();
+            let head: Vec<&str> = text.lines().take_while(|l| !l.trim().is_empty()).collect();
+            let msg = one_line(&head.join("\n"));
+            let msg = msg.strip_prefix("error: ").unwrap_or(&msg);
+            let _ = writeln!(io::stderr(), "error: {msg} (see --help)");
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    install_panic_hook();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => return clap_error(e),
+    };
+    let mut out = io::BufWriter::new(io::stdout().lock());
+    let result = run(cli, &mut out).and_then(|o| {
+        out.flush()?;
+        Ok(o)
+    });
+    match result {
+        Ok(o) => ExitCode::from(o.exit_status()),
+        Err(e) => {
+            // A closed pipe (`tfstl … | head`) is not worth a message.
+            if e.chain()
+                .filter_map(|c| c.downcast_ref::<io::Error>())
+                .any(|io| io.kind() == io::ErrorKind::BrokenPipe)
+                || matches!(
+                    e.downcast_ref::<spec_cmd::SpecCmdError>(),
+                    Some(spec_cmd::SpecCmdError::Output(io)) if io.kind() == io::ErrorKind::BrokenPipe
+                )
+            {
+                return ExitCode::from(EXIT_ERROR);
+            }
+            let _ = writeln!(io::stderr(), "error: {}", one_line(&format!("{e:#}")));
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
 }
