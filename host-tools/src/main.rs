@@ -44,8 +44,12 @@ enum SpecCommand {
 #[derive(Args)]
 #[group(required = true, multiple = false)]
 struct SpecArg {
-    /// Spec text, e.g. 'G[0,10] (V < 2) & F d_goal < 0'.
-    #[arg(long, value_name = "TEXT")]
+    /// Spec text.
+    #[arg(
+        long,
+        value_name = "TEXT",
+        help = "Spec text, e.g. 'G[0,10] (V < 2) & F d_goal < 0'"
+    )]
     spec: Option<String>,
     /// Read the spec text from a file.
     #[arg(long, value_name = "PATH")]
