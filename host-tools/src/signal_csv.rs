@@ -48,16 +48,19 @@ impl SignalTable {
     }
 
     /// Reads CSV from `r`; `source` names it in errors.
-    pub fn from_reader(source: &str, r: impl Read) -> Result<Self, CsvError> {
+    pub fn from_reader(source: &str, mut r: impl Read) -> Result<Self, CsvError> {
         let err = |line: Option<u64>, message: String| CsvError {
             source: source.to_owned(),
             line,
             message,
         };
+        let mut buf = Vec::new();
+        r.read_to_end(&mut buf)
+            .map_err(|e| err(None, format!("cannot read: {e}")))?;
+        let lines = Lines::new(&buf);
         let csv_err = |e: csv::Error| {
-            let line = e.position().map(|p| p.line());
+            let line = e.position().map(|p| lines.at(p.byte()));
             let message = match e.kind() {
-                csv::ErrorKind::Io(io) => format!("cannot read: {io}"),
                 csv::ErrorKind::Utf8 { .. } => "not valid UTF-8".to_owned(),
                 _ => e.to_string(),
             };
@@ -67,9 +70,9 @@ impl SignalTable {
             .has_headers(true)
             .flexible(true)
             .trim(csv::Trim::All)
-            .from_reader(r);
+            .from_reader(&buf[..]);
         let header = rdr.headers().map_err(csv_err)?.clone();
-        let header_line = header.position().map_or(1, |p| p.line());
+        let header_line = header.position().map_or(1, |p| lines.at(p.byte()));
         if header.is_empty() {
             return Err(err(
                 None,
@@ -94,7 +97,7 @@ impl SignalTable {
         let mut n = 0usize;
         for rec in rdr.records() {
             let rec = rec.map_err(csv_err)?;
-            let line = rec.position().map(|p| p.line());
+            let line = rec.position().map(|p| lines.at(p.byte()));
             if rec.len() != k {
                 return Err(err(
                     line,
@@ -183,5 +186,66 @@ impl SignalTable {
     /// The table as the evaluator's signal matrix.
     pub fn signals(&self) -> Result<Signals<'_>, StlError> {
         Signals::new(&self.data, self.n)
+    }
+}
+
+/// 1-based line numbers of records. The csv crate reports where a record's read began, which
+/// is before any blank lines it skipped; this counts from the record's first character.
+struct Lines<'a> {
+    buf: &'a [u8],
+    // Byte offset of the start of each line.
+    starts: Vec<usize>,
+}
+
+impl<'a> Lines<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        let starts = std::iter::once(0)
+            .chain(
+                buf.iter()
+                    .enumerate()
+                    .filter(|(_, c)| **c == b'\n')
+                    .map(|(i, _)| i + 1),
+            )
+            .collect();
+        Lines { buf, starts }
+    }
+
+    /// The line of the first character at or after byte `b` that is not a line break.
+    fn at(&self, b: u64) -> u64 {
+        let mut b = usize::try_from(b).unwrap_or(usize::MAX).min(self.buf.len());
+        while b < self.buf.len() && matches!(self.buf[b], b'\r' | b'\n') {
+            b += 1;
+        }
+        let line = self.starts.partition_point(|&s| s <= b);
+        line as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stores_signal_major_and_skips_blank_lines() {
+        let t = SignalTable::from_reader("t.csv", &b" a , b\n1,2\n\n3, 4.5\r\n-5,6\n"[..]).unwrap();
+        assert_eq!(t.names(), ["a", "b"]);
+        assert_eq!(t.len(), 3);
+        assert_eq!(t.data(), [1.0, 3.0, -5.0, 2.0, 4.5, 6.0]);
+        assert_eq!(t.signal(1), Some(&[2.0, 4.5, 6.0][..]));
+        let s = t.signals().unwrap();
+        assert_eq!((s.count(), s.len()), (2, 3));
+    }
+
+    #[test]
+    fn errors_cite_source_and_line() {
+        let e = SignalTable::from_reader("s.csv", &b"a,b\n1,2\n\n3\n"[..]).unwrap_err();
+        assert_eq!(e.to_string(), "s.csv:4: expected 2 fields, found 1");
+        let e = SignalTable::from_reader("s.csv", &b"a,b\r\n1,2\r\n\r\n\r\n3\r\n"[..]).unwrap_err();
+        assert_eq!(e.to_string(), "s.csv:5: expected 2 fields, found 1");
+        let e = SignalTable::from_reader("s.csv", &b"a\n1e40\n"[..]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.csv:2: column `a`: expected a finite number, found `1e40`"
+        );
     }
 }

@@ -107,6 +107,8 @@ fn comparisons_numbers_and_intervals() {
     assert_eq!(sx("a<1->b<2"), "(-> (< a 1) (< b 2))");
     assert_eq!(sx("a<1e-3->b<-2"), "(-> (< a 0.001) (< b -2))");
     assert_eq!(sx("a<1 U[2,inf] b<2"), "(U[2,inf] (< a 1) (< b 2))");
+    assert_eq!(sx("a<1U[2,inf]b<2"), "(U[2,inf] (< a 1) (< b 2))");
+    assert_eq!(sx("a<1U b<2"), "(U (< a 1) (< b 2))");
     assert_eq!(sx("G [ 3 , 7 ] a<1"), "(G[3,7] (< a 1))");
     // `[0,inf]` is the omitted interval.
     assert_eq!(sx("F[0,inf] a<1"), sx("F a<1"));
@@ -285,6 +287,7 @@ fn error_bad_number() {
         ("x < -", 5, "-"),
         ("x < .", 5, "."),
         ("x < 1e", 5, "1e"),
+        ("x < 1Ux", 5, "1Ux"),
     ] {
         let e = err(text);
         if num == "-" {

@@ -132,7 +132,8 @@ pub(crate) fn lex(src: &str) -> Result<Vec<Token>, SpecError> {
 
 /// Length of the number starting at `i`: an optional sign, then the longest run of digits,
 /// letters, `_` and `.`, with a sign allowed right after an exponent `e`/`E`. Taking the whole
-/// run (not just the valid prefix) makes `1.2.3` or `2x` one bad number rather than two tokens.
+/// run (not just the valid prefix) makes `1.2.3` or `2x` one bad number rather than two tokens;
+/// only a lone `U` (the until keyword) ends a number early.
 fn number_len(b: &[u8], i: usize) -> usize {
     let mut j = i;
     if matches!(b[j], b'-' | b'+') {
@@ -141,6 +142,11 @@ fn number_len(b: &[u8], i: usize) -> usize {
     while j < b.len() {
         let c = b[j];
         let exp_sign = matches!(c, b'-' | b'+') && matches!(b[j - 1], b'e' | b'E');
+        // A lone `U` right after a number is the until keyword: `x<1U[0,5]y<2`.
+        let until = c == b'U' && !b.get(j + 1).copied().is_some_and(is_ident_char);
+        if until {
+            break;
+        }
         if is_ident_char(c) || c == b'.' || exp_sign {
             j += 1;
         } else {
