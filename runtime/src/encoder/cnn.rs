@@ -93,6 +93,14 @@ fn tap(o: usize, k: usize, n: usize) -> Option<usize> {
     }
 }
 
+/// The output indices `lo..hi` (of `m`) whose tap `k` lands inside an input of side `n`.
+#[inline]
+fn tap_range(k: usize, n: usize, m: usize) -> core::ops::Range<usize> {
+    let lo = CONV_PAD.saturating_sub(k).div_ceil(CONV_STRIDE);
+    let hi = (CONV_PAD + n).saturating_sub(k).div_ceil(CONV_STRIDE);
+    lo..if hi < m { hi } else { m }
+}
+
 /// BatchNorm (eval form) of one channel: `(z − mean) · inv_std · γ + β`.
 #[derive(Clone, Copy)]
 struct Bn {
@@ -196,10 +204,9 @@ impl<
                         for oy in 0..S1 {
                             let Some(iy) = tap(oy, ky, S) else { continue };
                             let src = &image[ci][iy];
-                            for ox in 0..S1 {
-                                if let Some(ix) = tap(ox, kx, S) {
-                                    out[oy][ox] += w * src[ix].into();
-                                }
+                            for ox in tap_range(kx, S, S1) {
+                                let ix = ox * CONV_STRIDE + kx - CONV_PAD;
+                                out[oy][ox] += w * src[ix].into();
                             }
                         }
                     }

@@ -17,18 +17,37 @@ pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     }
 }
 
+/// Outputs kept in registers per block of [`gemv_acc`].
+const BLOCK: usize = 16;
+
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///
-/// `w` is input-major: row `i` holds the weights from input `i` to every output.
+/// `w` is input-major: row `i` holds the weights from input `i` to every output. Outputs are
+/// processed in blocks of 16 held in registers across all inputs (each output's sum is still
+/// `((y + w₀x₀) + w₁x₁) + …`, so blocking changes no bits).
 #[inline]
 pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     debug_assert_eq!(w.len(), x.len() * y.len());
-    if y.is_empty() {
+    let n = y.len();
+    if n == 0 {
         return;
     }
-    let n = y.len();
+    let (blocks, tail) = y.as_chunks_mut::<BLOCK>();
+    for (b, yb) in blocks.iter_mut().enumerate() {
+        let mut acc = *yb;
+        for (row, &xi) in w.chunks_exact(n).zip(x) {
+            let Some(wb) = row.get(b * BLOCK..(b + 1) * BLOCK) else {
+                continue;
+            };
+            for k in 0..BLOCK {
+                acc[k] += wb[k] * xi;
+            }
+        }
+        *yb = acc;
+    }
+    let t0 = n - tail.len();
     for (row, &xi) in w.chunks_exact(n).zip(x) {
-        axpy(y, xi, row);
+        axpy(tail, xi, &row[t0..]);
     }
 }
 

@@ -1,0 +1,140 @@
+//! Network kernels at the paper's sizes: LSTM 4 → 128 (step, gate recompute, VJP), the head,
+//! the init nets and the 4×480×480 CNN.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+use tfstl::encoder::{CnnParams, InitStateParams, InitStateTape, PaperCnn, PaperCnnScratch};
+use tfstl::nn::{DenseParams, Gates, LstmParams, LstmState, ParamSet};
+
+const NX: usize = 4;
+const NH: usize = 128;
+
+/// Deterministic fill in ±scale (SplitMix64).
+fn fill<P: ParamSet>(p: &mut P, seed: u64, scale: f32) {
+    let mut s = seed;
+    for i in 0..P::TENSORS {
+        for v in p.tensor_mut(i) {
+            s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            *v = scale * ((z >> 40) as f32 / (1u64 << 23) as f32 - 1.0);
+        }
+    }
+}
+
+fn bench_lstm(c: &mut Criterion) {
+    let mut p = Box::new(LstmParams::<NX, NH>::zeros());
+    fill(&mut *p, 1, 0.09);
+    let lstm = p.view();
+    let x = [0.3, -0.2, 0.1, 0.5];
+    let s0 = LstmState {
+        h: [0.1; NH],
+        c: [0.2; NH],
+    };
+    let mut out = LstmState::zeros();
+    let mut gates: Gates<NH> = [[0.0; NH]; 4];
+    c.bench_function("lstm_step_4x128", |b| {
+        b.iter(|| lstm.step(black_box(&x), black_box(&s0), &mut out, &mut gates))
+    });
+    c.bench_function("lstm_gates_4x128", |b| {
+        b.iter(|| lstm.gates(black_box(&x), black_box(&s0.h), &mut gates))
+    });
+    lstm.step(&x, &s0, &mut out, &mut gates);
+    let mut grad = Box::new(LstmParams::<NX, NH>::zeros());
+    let mut dz: Gates<NH> = [[0.0; NH]; 4];
+    let mut dx = [0.0; NX];
+    c.bench_function("lstm_vjp_4x128_with_param_grads", |b| {
+        b.iter(|| {
+            let mut d = LstmState {
+                h: [0.01; NH],
+                c: [0.02; NH],
+            };
+            lstm.vjp(
+                &x,
+                &s0,
+                &gates,
+                &out.c,
+                &mut d,
+                Some(&mut dx),
+                Some(&mut *grad),
+                &mut dz,
+            );
+            black_box(d)
+        })
+    });
+    c.bench_function("lstm_vjp_4x128_state_only", |b| {
+        b.iter(|| {
+            let mut d = LstmState {
+                h: [0.01; NH],
+                c: [0.02; NH],
+            };
+            lstm.vjp(
+                &x,
+                &s0,
+                &gates,
+                &out.c,
+                &mut d,
+                Some(&mut dx),
+                None,
+                &mut dz,
+            );
+            black_box(d)
+        })
+    });
+}
+
+fn bench_head_and_init(c: &mut Criterion) {
+    let mut head = DenseParams::<NH, 2>::zeros();
+    fill(&mut head, 2, 0.1);
+    let h = [0.1f32; NH];
+    let mut y = [0.0; 2];
+    c.bench_function("head_forward_128x2", |b| {
+        b.iter(|| head.view().forward(black_box(&h), &mut y))
+    });
+    let mut init = Box::new(InitStateParams::<64, NX, NH>::zeros());
+    fill(&mut *init, 3, 0.1);
+    let mut tape = InitStateTape::zeros();
+    let mut s0 = LstmState::zeros();
+    c.bench_function("init_state_forward_68x128x128x128_x2", |b| {
+        b.iter(|| {
+            init.view()
+                .forward(black_box(&[0.1; 64]), &[0.2; NX], &mut tape, &mut s0)
+        })
+    });
+}
+
+fn bench_cnn(c: &mut Criterion) {
+    let mut p = CnnParams::<4, 4, 8>::zeros();
+    fill(&mut p, 4, 0.06);
+    p.bn_var = [0.1; 4];
+    let cnn: PaperCnn = p.view();
+    let mut image: Box<[[[u8; 480]; 480]; 4]> = vec![[[0u8; 480]; 480]; 4]
+        .into_boxed_slice()
+        .try_into()
+        .expect("4 planes");
+    for (k, v) in image
+        .as_flattened_mut()
+        .as_flattened_mut()
+        .iter_mut()
+        .enumerate()
+    {
+        *v = ((k * 2_654_435_761) >> 13 & 1) as u8;
+    }
+    let mut scratch = Box::new(PaperCnnScratch::zeros());
+    let mut code = [0.0; 64];
+    let mut g = CnnParams::<4, 4, 8>::zeros();
+    let mut group = c.benchmark_group("cnn_paper_4x480x480");
+    group.sample_size(10);
+    group.bench_function("forward", |b| {
+        b.iter(|| cnn.forward(black_box(&*image), &mut scratch, &mut code))
+    });
+    group.bench_function("vjp", |b| {
+        b.iter(|| cnn.vjp(black_box(&*image), &mut scratch, &[0.1; 64], &mut g))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_lstm, bench_head_and_init, bench_cnn);
+criterion_main!(benches);
