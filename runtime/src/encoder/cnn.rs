@@ -21,7 +21,15 @@ pub const POOL: usize = 4;
 /// BatchNorm epsilon (PyTorch's default).
 pub const BN_EPS: f32 = 1e-5;
 
-/// A read-only CNN encoder (see the [module docs](self) for the shapes).
+/// A read-only CNN encoder: `Conv2d(C→C1, K, stride 4, pad 4) → BatchNorm2d (eval) → ReLU →
+/// MaxPool2d(4) → Conv2d(C1→1, K, stride 4, pad 4)`, flattened row-major to `[f32; NE]`.
+///
+/// Const parameters: image `C × S × S`, conv1 output `C1 × S1 × S1`, pool output
+/// `C1 × SP × SP`, conv2 output `S2 × S2`; compile-time checks require
+/// `S1 = (S + 8 − K)/4 + 1`, `SP = ⌊S1/4⌋`, `S2 = (SP + 8 − K)/4 + 1`, `NE = S2²`.
+/// [`PaperCnn`] is the paper's configuration (4×480×480 → 4×121×121 → 4×30×30 → 8×8).
+/// Intermediates live in a caller-owned [`CnnScratch`]. Max-pool ties go to the first element
+/// of the window in row-major order; ReLU′(0) = 0.
 ///
 /// Weight layouts are PyTorch's: `conv1_w[co][ci][ky][kx]`, `conv2_w[ci][ky][kx]` (the single
 /// output channel dropped).
