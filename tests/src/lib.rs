@@ -1,2 +1,4 @@
 //! Cross-crate integration tests for tfstl live in `tests/tests/`; this library holds their
 //! shared helpers.
+
+pub mod tiny;

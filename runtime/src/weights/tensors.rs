@@ -1,0 +1,171 @@
+//! Tensor names and shapes of a model, in [`crate::nn::ParamSet`] order, and the in-place
+//! reader that turns named byte strings into typed weight views.
+
+use super::BlobError;
+use super::wire::{MAX_RANK, TensorWire};
+use crate::model::{NU, NX};
+
+/// Tensor names of the MLP encoder.
+pub const MLP_ENCODER: [&str; 4] = ["enc.l0.w", "enc.l0.b", "enc.l1.w", "enc.l1.b"];
+/// Tensor names of the CNN encoder.
+pub const CNN_ENCODER: [&str; 8] = [
+    "cnn.conv1.w",
+    "cnn.conv1.b",
+    "cnn.bn.weight",
+    "cnn.bn.bias",
+    "cnn.bn.mean",
+    "cnn.bn.var",
+    "cnn.conv2.w",
+    "cnn.conv2.b",
+];
+/// Tensor names of the init nets (h then c).
+pub const INIT: [&str; 14] = [
+    "init.h.l0.wa",
+    "init.h.l0.wb",
+    "init.h.l0.b",
+    "init.h.l1.w",
+    "init.h.l1.b",
+    "init.h.l2.w",
+    "init.h.l2.b",
+    "init.c.l0.wa",
+    "init.c.l0.wb",
+    "init.c.l0.b",
+    "init.c.l1.w",
+    "init.c.l1.b",
+    "init.c.l2.w",
+    "init.c.l2.b",
+];
+/// Tensor names of the LSTM.
+pub const LSTM: [&str; 4] = ["lstm.w_ih", "lstm.w_hh", "lstm.b_ih", "lstm.b_hh"];
+/// Tensor names of the head.
+pub const HEAD: [&str; 2] = ["head.w", "head.b"];
+
+/// A tensor shape.
+pub type Shape = heapless::Vec<u32, MAX_RANK>;
+
+pub(crate) fn shape(dims: &[usize]) -> Shape {
+    dims.iter().map(|&d| d as u32).collect()
+}
+
+/// Shapes of the init-net tensors (same order as [`INIT`]).
+pub fn init_shapes(ne: usize, nh: usize) -> [Shape; 14] {
+    let net = [
+        shape(&[ne, nh]),
+        shape(&[NX, nh]),
+        shape(&[nh]),
+        shape(&[nh, nh]),
+        shape(&[nh]),
+        shape(&[nh, nh]),
+        shape(&[nh]),
+    ];
+    core::array::from_fn(|i| net[i % 7].clone())
+}
+
+/// Shapes of the LSTM tensors (same order as [`LSTM`]).
+pub fn lstm_shapes(nh: usize) -> [Shape; 4] {
+    [
+        shape(&[NX, 4, nh]),
+        shape(&[nh, 4, nh]),
+        shape(&[4, nh]),
+        shape(&[4, nh]),
+    ]
+}
+
+/// Shapes of the head tensors (same order as [`HEAD`]).
+pub fn head_shapes(nh: usize) -> [Shape; 2] {
+    [shape(&[nh, NU]), shape(&[NU])]
+}
+
+/// Shapes of the MLP encoder tensors (same order as [`MLP_ENCODER`]).
+pub fn mlp_shapes(np: usize, ne: usize) -> [Shape; 4] {
+    [
+        shape(&[np, ne]),
+        shape(&[ne]),
+        shape(&[ne, ne]),
+        shape(&[ne]),
+    ]
+}
+
+/// Shapes of the CNN encoder tensors (same order as [`CNN_ENCODER`]).
+pub fn cnn_shapes(c: usize, c1: usize, k: usize) -> [Shape; 8] {
+    [
+        shape(&[c1, c, k, k]),
+        shape(&[c1]),
+        shape(&[c1]),
+        shape(&[c1]),
+        shape(&[c1]),
+        shape(&[c1]),
+        shape(&[c1, k, k]),
+        shape(&[1]),
+    ]
+}
+
+/// Reads typed views out of a body's tensors, checking name, shape, alignment and finiteness,
+/// and that every tensor is used exactly once.
+pub struct TensorReader<'a, 'b> {
+    list: &'b [TensorWire<'a>],
+    used: u64,
+}
+
+impl<'a, 'b> TensorReader<'a, 'b> {
+    /// Wraps the tensors of a body; rejects duplicate names.
+    pub fn new(list: &'b [TensorWire<'a>]) -> Result<Self, BlobError> {
+        if list.len() > 64 {
+            return Err(BlobError::TooManyTensors);
+        }
+        for (i, t) in list.iter().enumerate() {
+            if list[..i].iter().any(|u| u.name == t.name) {
+                return Err(BlobError::DuplicateTensor);
+            }
+        }
+        Ok(TensorReader { list, used: 0 })
+    }
+
+    /// The tensor `name` as `&A` (a nested `f32` array) of shape `dims`.
+    pub fn get<A: bytemuck::Pod>(
+        &mut self,
+        name: &'static str,
+        dims: &[usize],
+    ) -> Result<&'a A, BlobError> {
+        let (i, t) = self
+            .list
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.name == name)
+            .ok_or(BlobError::MissingTensor { name })?;
+        let count = dims.iter().product::<usize>();
+        let ok_shape = t.shape.len() == dims.len()
+            && t.shape.iter().zip(dims).all(|(&a, &b)| a as usize == b)
+            && t.data.len() == count * 4
+            && core::mem::size_of::<A>() == count * 4;
+        if !ok_shape {
+            return Err(BlobError::TensorShape { name });
+        }
+        if t.data
+            .chunks_exact(4)
+            .any(|c| !f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite())
+        {
+            return Err(BlobError::NonFinite { name });
+        }
+        if cfg!(target_endian = "big") {
+            return Err(BlobError::BigEndianHost);
+        }
+        let v =
+            bytemuck::try_from_bytes::<A>(t.data).map_err(|_| BlobError::Misaligned { name })?;
+        self.used |= 1 << i;
+        Ok(v)
+    }
+
+    /// Errs when a tensor was not read.
+    pub fn finish(&self) -> Result<(), BlobError> {
+        let all = if self.list.len() == 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.list.len()) - 1
+        };
+        if self.used != all {
+            return Err(BlobError::UnexpectedTensor);
+        }
+        Ok(())
+    }
+}
