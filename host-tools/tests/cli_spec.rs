@@ -82,7 +82,7 @@ fn check_prints_canonical_form_depth_horizon_signals() {
     let out = ok(&["spec", "check", "--spec", PAPER]);
     assert_eq!(
         out,
-        "formula: F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !d_obs < 0\n\
+        "formula: F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !(d_obs < 0)\n\
          nodes: 15\n\
          depth: 6\n\
          horizon: inf\n\
@@ -96,7 +96,7 @@ fn check_prints_canonical_form_depth_horizon_signals() {
     ]);
     assert_eq!(
         out,
-        "formula: G[0,8] v < 2 & F[2,6] G[0,3] d > 0\nnodes: 6\ndepth: 4\nhorizon: 9\n\
+        "formula: G[0,8] (v < 2) & F[2,6] G[0,3] (d > 0)\nnodes: 6\ndepth: 4\nhorizon: 9\n\
          signals: v, d\n"
     );
 }
@@ -142,7 +142,7 @@ fn eval_plain_json_and_explain_for_a_violated_always() {
         *lines.last().unwrap(),
         "decided by: V < 2 at t=1 (V = 2.75, margin -0.75)"
     );
-    assert!(out.contains("t=0 rho=-0.75: G V < 2"), "{out}");
+    assert!(out.contains("t=0 rho=-0.75: G (V < 2)"), "{out}");
 }
 
 #[test]
@@ -185,7 +185,7 @@ fn eval_empty_window_gives_minus_inf_for_f_and_inf_for_g() {
     ]);
     assert!(out.starts_with("-inf\n"), "{out}");
     assert!(
-        out.contains("decided by: empty window of F[5,10] x > 0 at t=0"),
+        out.contains("decided by: empty window of F[5,10] (x > 0) at t=0"),
         "{out}"
     );
 }

@@ -220,7 +220,7 @@ fn the_papers_spec() {
     let canon = print(&f1, n1.names());
     assert_eq!(
         canon,
-        "F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !d_obs < 0"
+        "F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !(d_obs < 0)"
     );
     let mut n3 = SignalNames::in_order();
     assert_eq!(parse_host(&canon, &mut n3).unwrap(), f1);

@@ -1,4 +1,5 @@
-//! Canonical spec text: minimal parentheses, fixed spacing, thresholds that parse back to the
+//! Canonical spec text: minimal parentheses (plus one around a predicate under `!`, `F`, `G`),
+//! fixed spacing, thresholds that parse back to the
 //! identical `f32`, intervals `[a,b]` / `[a,inf]` and `[0,inf]` left out.
 //!
 //! For a formula in the parser's postfix order (left operand first — what [`super::parse`]
@@ -98,7 +99,7 @@ fn write_node<S: AsRef<str>>(out: &mut String, nodes: &[Node], id: NodeId, names
         }
         Node::Not(a) => {
             out.push('!');
-            write_node(out, nodes, a, names, 5);
+            write_unary_operand(out, nodes, a, names);
         }
         Node::Eventually(i, a) | Node::Always(i, a) => {
             out.push(if matches!(n, Node::Always(..)) {
@@ -108,7 +109,7 @@ fn write_node<S: AsRef<str>>(out: &mut String, nodes: &[Node], id: NodeId, names
             });
             out.push_str(&interval_text(i));
             out.push(' ');
-            write_node(out, nodes, a, names, 5);
+            write_unary_operand(out, nodes, a, names);
         }
         Node::Implies(a, b) => binary(out, nodes, names, (a, 2), " -> ", (b, 1)),
         Node::Or(a, b) => binary(out, nodes, names, (a, 2), " | ", (b, 3)),
@@ -121,6 +122,17 @@ fn write_node<S: AsRef<str>>(out: &mut String, nodes: &[Node], id: NodeId, names
     if paren {
         out.push(')');
     }
+}
+
+/// The operand of `!`, `F`, `G`: a predicate is parenthesised for the reader (`!(d < 0)`, not
+/// `!d < 0`), other operands only when precedence needs it.
+fn write_unary_operand<S: AsRef<str>>(out: &mut String, nodes: &[Node], a: NodeId, names: &[S]) {
+    let min = if matches!(nodes[a as usize], Node::Pred { .. }) {
+        7
+    } else {
+        5
+    };
+    write_node(out, nodes, a, names, min);
 }
 
 fn binary<S: AsRef<str>>(
