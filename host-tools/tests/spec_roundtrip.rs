@@ -141,6 +141,7 @@ proptest! {
 
 #[test]
 fn minimal_parentheses_and_fixed_spacing() {
+    // Minimal, except that a predicate under `!`, `F`, `G` is parenthesised for the reader.
     let cases = [
         ("F[0,8] (a < 0 & b < 2)", "F[0,8] (a < 0 & b < 2)"),
         ("((a<1) & (b<2)) & (c<3)", "a < 1 & b < 2 & c < 3"),
@@ -151,7 +152,7 @@ fn minimal_parentheses_and_fixed_spacing() {
         ("a<1 U (b<2 U c<3)", "a < 1 U (b < 2 U c < 3)"),
         (
             "(F a<1) U[2,inf] (G[1,3] b<2)",
-            "F a < 1 U[2,inf] G[1,3] b < 2",
+            "F (a < 1) U[2,inf] G[1,3] (b < 2)",
         ),
         ("!(a<1 | b<2)", "!(a < 1 | b < 2)"),
         ("(a<1 | b<2) & c<3", "(a < 1 | b < 2) & c < 3"),
