@@ -16,7 +16,7 @@
 //! let f = parse_host(text, &mut names)?;
 //! assert_eq!(
 //!     print(&f, names.names()),
-//!     "F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !d_obs < 0"
+//!     "F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !(d_obs < 0)"
 //! );
 //! # Ok::<(), tfstl_tools::spec::SpecError>(())
 //! ```
