@@ -79,7 +79,7 @@ impl Smooth {
     #[inline(always)]
     fn lae(self, a: f32, b: f32) -> f32 {
         let (hi, lo) = if a >= b { (a, b) } else { (b, a) };
-        if hi == f32::INFINITY || hi == f32::NEG_INFINITY {
+        if hi.is_infinite() {
             return hi;
         }
         hi + libm::log1pf(libm::expf(self.beta * (lo - hi))) * self.inv
@@ -90,7 +90,7 @@ impl Smooth {
     #[inline(always)]
     fn lae_weights(self, a: f32, b: f32) -> (f32, f32) {
         let (hi, lo) = if a >= b { (a, b) } else { (b, a) };
-        if hi == f32::INFINITY || hi == f32::NEG_INFINITY {
+        if hi.is_infinite() {
             return (0.0, 0.0);
         }
         let e = libm::expf(self.beta * (lo - hi));

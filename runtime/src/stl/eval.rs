@@ -32,7 +32,7 @@ pub struct Signals<'a> {
 impl<'a> Signals<'a> {
     /// Wraps `data` holding `data.len() / n` signals of `n ≥ 1` samples each.
     pub fn new(data: &'a [f32], n: usize) -> Result<Self, StlError> {
-        if n == 0 || data.len() % n != 0 {
+        if n == 0 || !data.len().is_multiple_of(n) {
             return Err(StlError::LengthMismatch);
         }
         Ok(Signals { data, n })

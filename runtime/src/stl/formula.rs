@@ -218,15 +218,15 @@ impl<const CAP: usize> Formula<CAP> {
         if self.nodes.len() >= CAP || self.nodes.len() > NodeId::MAX as usize {
             return Err(FormulaError::CapacityExceeded);
         }
-        if let Node::Pred { c, .. } = node {
-            if !c.is_finite() {
-                return Err(FormulaError::BadThreshold);
-            }
+        if let Node::Pred { c, .. } = node
+            && !c.is_finite()
+        {
+            return Err(FormulaError::BadThreshold);
         }
-        if let Some(i) = node.interval() {
-            if matches!(i.b, Some(b) if b < i.a) {
-                return Err(FormulaError::BadInterval);
-            }
+        if let Some(i) = node.interval()
+            && matches!(i.b, Some(b) if b < i.a)
+        {
+            return Err(FormulaError::BadInterval);
         }
         let (ch, k) = node.children();
         let here = self.nodes.len();
