@@ -39,8 +39,8 @@ fn too_small_workspace_is_rejected_for_every_entry_point() {
     let mut out = [0.0; N];
     let mut steps = [Step { node: 0, t: 0 }; 8];
     let smooth = Mode::Smooth { beta: 2.0 };
-    // Forward-only entry points need (nodes + 3) · n.
-    let fwd = (f.len() + 3) * N;
+    // Forward-only entry points need (nodes + 5) · n.
+    let fwd = (f.len() + 5) * N;
     for len in [0, 1, fwd - 1] {
         let mut buf = vec![0.0; len];
         let mut ws = Workspace::new(&mut buf, &mut []);

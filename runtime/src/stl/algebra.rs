@@ -1,12 +1,25 @@
 //! The two min/max algebras the evaluator is generic over: exact, and log-sum-exp at temperature
 //! β. Every aggregation in the engine is a chain of binary `join`s, so one code path serves both.
 
+use super::{lse, until, window};
+
 /// An associative, commutative binary aggregation with an identity element.
 pub(crate) trait Agg: Copy {
     /// The identity: `join(ID, x) = x` (−∞ for max, +∞ for min).
     const ID: f32;
     /// Combines two values.
     fn join(self, a: f32, b: f32) -> f32;
+
+    /// `y[i] = join x[i ..= n − 1]`.
+    fn suffix(self, x: &[f32], y: &mut [f32]) {
+        window::vh_suffix(self, x, y);
+    }
+
+    /// `y[i] = join x[i ..= min(i + w − 1, n − 1)]`, `w ≥ 1`; `rows` holds
+    /// [`window::WINDOW_ROWS`] rows of `n`.
+    fn sliding(self, x: &[f32], y: &mut [f32], rows: &mut [f32], w: usize) {
+        window::vh_sliding(self, x, y, rows, w);
+    }
 }
 
 /// A pair of aggregations: the max and min of one algebra.
@@ -19,6 +32,11 @@ pub(crate) trait Algebra: Copy {
     fn max(self) -> Self::Max;
     /// Its min.
     fn min(self) -> Self::Min;
+
+    /// The unbounded until from every `s`: `r[s] = min(φ[s], max(ψ[s], r[s + 1]))`, `r[n] = −∞`.
+    fn unbounded_until(self, phi: &[f32], psi: &[f32], r: &mut [f32]) {
+        until::unbounded(self, phi, psi, r);
+    }
 }
 
 /// Exact max; ties return the left operand.
@@ -60,6 +78,14 @@ impl Algebra for Exact {
     }
 }
 
+/// `exp(x)`, with results below the smallest normal `f32` flushed to 0 (they are far below the
+/// rounding of anything they are added to, and subnormal arithmetic is very slow on x86).
+#[inline(always)]
+pub(crate) fn exp_flush(x: f32) -> f32 {
+    let e = libm::expf(if x > -87.0 { x } else { -87.0 });
+    if x > -87.0 { e } else { 0.0 }
+}
+
 /// Temperature β and its inverse (both finite and positive).
 #[derive(Clone, Copy)]
 pub(crate) struct Smooth {
@@ -68,6 +94,18 @@ pub(crate) struct Smooth {
 }
 
 impl Smooth {
+    /// β.
+    #[inline(always)]
+    pub(crate) fn beta(self) -> f32 {
+        self.beta
+    }
+
+    /// 1/β.
+    #[inline(always)]
+    pub(crate) fn inv(self) -> f32 {
+        self.inv
+    }
+
     /// `None` unless `beta` and `1/beta` are finite and positive.
     pub(crate) fn new(beta: f32) -> Option<Self> {
         let inv = 1.0 / beta;
@@ -82,7 +120,7 @@ impl Smooth {
         if hi.is_infinite() {
             return hi;
         }
-        hi + libm::log1pf(libm::expf(self.beta * (lo - hi))) * self.inv
+        hi + libm::log1pf(exp_flush(self.beta * (lo - hi))) * self.inv
     }
 
     /// `(∂/∂a, ∂/∂b)` of `max_β(a, b)`: the softmax weights `1/(1+e)`, `e/(1+e)` with
@@ -93,7 +131,7 @@ impl Smooth {
         if hi.is_infinite() {
             return (0.0, 0.0);
         }
-        let e = libm::expf(self.beta * (lo - hi));
+        let e = exp_flush(self.beta * (lo - hi));
         let p = 1.0 / (1.0 + e);
         let q = e * p;
         if a >= b { (p, q) } else { (q, p) }
@@ -114,6 +152,12 @@ impl Agg for SMax {
     fn join(self, a: f32, b: f32) -> f32 {
         self.0.lae(a, b)
     }
+    fn suffix(self, x: &[f32], y: &mut [f32]) {
+        lse::suffix(self.0, 1.0, x, y);
+    }
+    fn sliding(self, x: &[f32], y: &mut [f32], rows: &mut [f32], w: usize) {
+        lse::sliding(self.0, 1.0, x, y, rows, w);
+    }
 }
 
 impl Agg for SMin {
@@ -122,12 +166,31 @@ impl Agg for SMin {
     fn join(self, a: f32, b: f32) -> f32 {
         -self.0.lae(-a, -b)
     }
+    fn suffix(self, x: &[f32], y: &mut [f32]) {
+        lse::suffix(self.0, -1.0, x, y);
+    }
+    fn sliding(self, x: &[f32], y: &mut [f32], rows: &mut [f32], w: usize) {
+        lse::sliding(self.0, -1.0, x, y, rows, w);
+    }
 }
 
-/// A smooth aggregation: also gives the partial derivatives of `join`.
+/// A smooth aggregation: also gives derivatives.
 pub(crate) trait SmoothAgg: Agg {
     /// `(∂join/∂a, ∂join/∂b)`, each in `[0, 1]`; zero when `join(a, b)` is infinite.
     fn weights(self, a: f32, b: f32) -> (f32, f32);
+
+    /// Adds to `xbar` the derivative of `Σ_t obar[t] · out[t]` for the forward trace
+    /// `out = window(self, x, a, w)`; `rows` holds 4 rows of `n`.
+    fn window_vjp(
+        self,
+        x: &[f32],
+        out: &[f32],
+        a: usize,
+        w: Option<usize>,
+        obar: &[f32],
+        xbar: &mut [f32],
+        rows: &mut [f32],
+    );
 }
 
 impl SmoothAgg for SMax {
@@ -135,12 +198,36 @@ impl SmoothAgg for SMax {
     fn weights(self, a: f32, b: f32) -> (f32, f32) {
         self.0.lae_weights(a, b)
     }
+    fn window_vjp(
+        self,
+        x: &[f32],
+        out: &[f32],
+        a: usize,
+        w: Option<usize>,
+        obar: &[f32],
+        xbar: &mut [f32],
+        rows: &mut [f32],
+    ) {
+        lse::window_vjp(self.0, 1.0, x, out, a, w, obar, xbar, rows);
+    }
 }
 
 impl SmoothAgg for SMin {
     #[inline(always)]
     fn weights(self, a: f32, b: f32) -> (f32, f32) {
         self.0.lae_weights(-a, -b)
+    }
+    fn window_vjp(
+        self,
+        x: &[f32],
+        out: &[f32],
+        a: usize,
+        w: Option<usize>,
+        obar: &[f32],
+        xbar: &mut [f32],
+        rows: &mut [f32],
+    ) {
+        lse::window_vjp(self.0, -1.0, x, out, a, w, obar, xbar, rows);
     }
 }
 
@@ -152,6 +239,9 @@ impl Algebra for Smooth {
     }
     fn min(self) -> SMin {
         SMin(self)
+    }
+    fn unbounded_until(self, phi: &[f32], psi: &[f32], r: &mut [f32]) {
+        until::smooth_unbounded(self, phi, psi, r, None);
     }
 }
 

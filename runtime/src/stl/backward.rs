@@ -7,10 +7,9 @@ use super::eval::StlError;
 use super::formula::{FormulaError, Node, NodeId};
 use super::forward::{row, span};
 use super::until::until_vjp;
-use super::window::window_vjp;
 
 /// Given the forward `traces`, fills `adj` (`nodes × n`) with ∂ρ_root(0)/∂ρ_k(t) and writes
-/// ∂ρ_root(0)/∂(every sample) into `grad` (overwritten). `scratch` holds 6 rows of `n`.
+/// ∂ρ_root(0)/∂(every sample) into `grad` (overwritten). `scratch` holds [`super::until::BACKWARD_ROWS`] rows of `n`.
 pub(crate) fn backward(
     nodes: &[Node],
     sm: Smooth,
@@ -32,6 +31,7 @@ pub(crate) fn backward(
             continue;
         }
         let rho = |c: NodeId| row(traces, c, n);
+        let own = &traces[k * n..(k + 1) * n];
         match nodes[k] {
             Node::Pred { signal, cmp, .. } => {
                 let g = grad
@@ -59,11 +59,11 @@ pub(crate) fn backward(
             })?,
             Node::Eventually(iv, a) => {
                 let (off, len) = span(iv, n);
-                window_vjp(max, rho(a)?, off, len, ob, child(lower, a, n)?, scratch);
+                max.window_vjp(rho(a)?, own, off, len, ob, child(lower, a, n)?, scratch);
             }
             Node::Always(iv, a) => {
                 let (off, len) = span(iv, n);
-                window_vjp(min, rho(a)?, off, len, ob, child(lower, a, n)?, scratch);
+                min.window_vjp(rho(a)?, own, off, len, ob, child(lower, a, n)?, scratch);
             }
             Node::Until(iv, a, b) => {
                 let (off, len) = span(iv, n);

@@ -117,11 +117,13 @@ pub struct Step {
 
 /// Rows of `n` floats of algorithm scratch that every evaluation needs beside the traces.
 const SCRATCH_ROWS: usize = BACKWARD_ROWS;
+// The sizes stated in the docs of `workspace_floats`.
+const _: () = assert!(SCRATCH_ROWS == 12 && FORWARD_ROWS == 5);
 
 /// `f32` workspace elements that suffice for every evaluation of a formula of `nodes` nodes on
-/// `n` samples: `(2 · nodes + 6) · n` (node traces, their adjoints, algorithm scratch).
+/// `n` samples: `(2 · nodes + 12) · n` (node traces, their adjoints, algorithm scratch).
 /// [`Formula::robustness`], [`Formula::trace`], [`Formula::explain`] and the exact-mode
-/// [`Formula::gradient`] need only `(nodes + 3) · n`.
+/// [`Formula::gradient`] need only `(nodes + 5) · n`.
 pub const fn workspace_floats(nodes: usize, n: usize) -> usize {
     nodes
         .saturating_mul(2)

@@ -74,11 +74,11 @@ pub(crate) fn forward<A: Algebra>(
             }),
             Node::Eventually(iv, a) => {
                 let (off, len) = span(iv, n);
-                window(max, row(done, a, n)?, out, off, len, &mut scratch[..n]);
+                window(max, row(done, a, n)?, out, off, len, scratch);
             }
             Node::Always(iv, a) => {
                 let (off, len) = span(iv, n);
-                window(min, row(done, a, n)?, out, off, len, &mut scratch[..n]);
+                window(min, row(done, a, n)?, out, off, len, scratch);
             }
             Node::Until(iv, a, b) => {
                 let (off, len) = span(iv, n);

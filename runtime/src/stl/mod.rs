@@ -60,6 +60,7 @@ mod chain;
 mod eval;
 mod formula;
 mod forward;
+mod lse;
 mod signals;
 mod until;
 mod window;
