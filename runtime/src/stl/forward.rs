@@ -17,7 +17,10 @@ pub(crate) fn row(buf: &[f32], k: NodeId, n: usize) -> Result<&[f32], StlError> 
 /// `len = None` runs to the end of the signal. Lengths are clamped to `n + 1` (no overflow).
 pub(crate) fn span(iv: Interval, n: usize) -> (usize, Option<usize>) {
     let a = iv.a as usize;
-    (a, iv.b.map(|b| ((b - iv.a) as usize).min(n) + 1))
+    (
+        a,
+        iv.b.map(|b| (b.saturating_sub(iv.a) as usize).min(n) + 1),
+    )
 }
 
 /// Fills `traces` (`nodes × n`, row `k` = node `k`) with every node's robustness trace.

@@ -292,31 +292,71 @@ pub(crate) fn window_vjp(
 mod tests {
     use super::*;
 
-    fn brute(sm: Smooth, beta: f64, x: &[f32], w: usize) -> [f64; 24] {
-        let n = x.len();
-        let mut out = [0.0; 24];
-        for i in 0..n {
-            let win = &x[i..(i + w).min(n)];
-            let m = win.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v as f64));
-            let s: f64 = win.iter().map(|&v| (beta * (v as f64 - m)).exp()).sum();
-            out[i] = m + s.ln() / beta;
-        }
-        let _ = sm;
-        out
+    const N: usize = 24;
+
+    fn sample(i: usize) -> f32 {
+        ((i * 7) % 5) as f32 * 0.3 - (i % 3) as f32
+    }
+
+    /// Flat `σ max_β(σ x[i ..= min(i + w − 1, n − 1)])` in f64.
+    fn brute(beta: f64, sigma: f64, x: &[f32], i: usize, w: usize) -> f64 {
+        let win = &x[i..(i + w).min(x.len())];
+        let m = win
+            .iter()
+            .fold(f64::NEG_INFINITY, |m, &v| m.max(sigma * v as f64));
+        let s: f64 = win
+            .iter()
+            .map(|&v| (beta * (sigma * v as f64 - m)).exp())
+            .sum();
+        sigma * (m + s.ln() / beta)
     }
 
     #[test]
-    fn sliding_matches_flat_log_sum_exp() {
-        let x: [f32; 24] = core::array::from_fn(|i| ((i * 7) % 5) as f32 * 0.3 - (i % 3) as f32);
+    fn sliding_and_its_derivative_match_flat_softmax() {
+        let x: [f32; N] = core::array::from_fn(sample);
+        let obar: [f32; N] = core::array::from_fn(|i| ((i * 5) % 7) as f32 - 3.0);
         let sm = Smooth::new(3.0).unwrap();
-        let mut y = [0.0; 24];
-        let mut rows = [0.0; 72];
-        for n in 1..=24 {
-            for w in 1..=n + 1 {
-                sliding(sm, 1.0, &x[..n], &mut y[..n], &mut rows[..3 * n], w);
-                let want = brute(sm, 3.0, &x[..n], w);
-                for i in 0..n {
-                    assert!((y[i] as f64 - want[i]).abs() < 1e-5, "{n} {w} {i}");
+        let (mut y, mut out) = ([0.0; N], [0.0; N]);
+        let mut rows = [0.0; 4 * N];
+        for sigma in [1.0f32, -1.0] {
+            for n in 1..=N {
+                for w in 1..=n + 1 {
+                    let x = &x[..n];
+                    sliding(sm, sigma, x, &mut y[..n], &mut rows[..3 * n], w);
+                    for i in 0..n {
+                        let want = brute(3.0, sigma as f64, x, i, w);
+                        assert!((y[i] as f64 - want).abs() < 1e-5, "{n} {w} {i}");
+                    }
+                    for a in 0..3 {
+                        // out[t] = y[t + a]; x̄_j = Σ_t ō[t] · softmax weight of j in window t + a.
+                        for t in 0..n {
+                            out[t] = if t + a < n { y[t + a] } else { f32::NAN };
+                        }
+                        let mut xbar = [0.0f32; N];
+                        window_vjp(
+                            sm,
+                            sigma,
+                            x,
+                            &out[..n],
+                            a,
+                            Some(w),
+                            &obar,
+                            &mut xbar,
+                            &mut rows,
+                        );
+                        for j in 0..n {
+                            let mut want = 0.0f64;
+                            for t in 0..n.saturating_sub(a) {
+                                let i = t + a;
+                                if i <= j && j < i + w {
+                                    let yi = brute(3.0, sigma as f64, x, i, w);
+                                    let z = sigma as f64 * (x[j] as f64 - yi);
+                                    want += obar[t] as f64 * (3.0 * z).exp();
+                                }
+                            }
+                            assert!((xbar[j] as f64 - want).abs() < 1e-4, "{n} {w} {a} {j}");
+                        }
+                    }
                 }
             }
         }

@@ -44,8 +44,13 @@
 //! `min_β{ρφ(t), ρψ(t)}`, `F[a,b]` is `max_β` of the whole window, and `U[a,b](t)` is one `min_β`
 //! of the (up to `a + 2`-element) set above with `Fψ` and `R` themselves smooth:
 //! `R(s) = min_β{ρφ(s), max_β{ρψ(s), R(s + 1)}}`. Empty windows give `∓∞` as in exact mode.
-//! Log-sum-exp is associative, so the engine evaluates these sets by binary, max-shifted
-//! `logaddexp` in any grouping (no overflow for any `β · range`, no NaN from infinities).
+//!
+//! Log-sum-exp is associative, so the engine is free in how it groups a set: windows are
+//! streaming max-shifted sums (running max `m`, `Σ exp(β (x − m))`), binary operators a
+//! max-shifted `logaddexp`, and `R` an exp-domain recursion with a moving centre. None of them
+//! overflows for any `β · range` or turns infinities into NaN; they agree with direct enumeration
+//! of the expressions above up to `f32` rounding (`exp` results below the smallest normal `f32`
+//! are dropped, which is far below that rounding).
 //!
 //! Each `max_β`/`min_β` of `k` elements is within `ln(k)/β` of the exact one, and every operator
 //! is 1-Lipschitz, so smooth → exact as β → ∞, with error at most the sum of `ln(k)/β` along the

@@ -4,6 +4,13 @@
 //! With `R(s) = min(φ(s), max(ψ(s), R(s + 1)))`, `R(n) = −∞`, `F(s) = max ψ[s ..= s + b − a]`:
 //! `U[a,b](t) = min(φ[t ..= t + a − 1], F(t + a), R(t + a))` (the `F` term only when `b` is
 //! finite, the `φ` run only when `a > 0`), and `−∞` when `t + a > n − 1`.
+//!
+//! Why this is the definition in exact max–min algebra: for `t' ≥ t + a`,
+//! `min φ[t ..= t'] = min(min φ[t ..= t + a − 1], min φ[t + a ..= t'])`, and
+//! `max_t' min(A, B(t')) = min(A, max_t' B(t'))`, which splits off the `φ` run; then
+//! `U[0,w](s) = min(F(s), R(s))`: every term of `U[0,w](s)` is at most `ψ(t') ≤ F(s)` and at most
+//! `R(s)`; conversely, if `R(s)` is attained at some `t*` beyond the window, its value is at most
+//! `min φ` over the window, so `min(F, R)` is at most the window's term at `F`'s argmax.
 
 use super::algebra::{Agg, Algebra, Smooth, SmoothAgg, exp_flush};
 use super::window::WINDOW_ROWS;
