@@ -177,10 +177,12 @@ impl<'a> Workspace<'a> {
         } else {
             FORWARD_ROWS
         };
-        let s = rows * n;
-        let (head, scratch) = if self.main.len() >= t + a + s {
-            self.main.split_at_mut(t + a)
-        } else if self.main.len() >= t + a && self.extra.len() >= s {
+        let s = rows.checked_mul(n).ok_or(too_small)?;
+        let ta = t.checked_add(a).ok_or(too_small)?;
+        let all = ta.checked_add(s).ok_or(too_small)?;
+        let (head, scratch) = if self.main.len() >= all {
+            self.main.split_at_mut(ta)
+        } else if self.main.len() >= ta && self.extra.len() >= s {
             (&mut self.main[..], &mut self.extra[..])
         } else {
             return Err(too_small);
