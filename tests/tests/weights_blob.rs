@@ -211,12 +211,7 @@ fn tensors_are_checked() {
         .chain(&tfstl::weights::tensors::HEAD)
         .copied()
         .collect();
-    let shapes: Vec<Vec<u32>> = (0..names.len())
-        .map(|i| {
-            let d = good_shape(&good, names[i]);
-            d
-        })
-        .collect();
+    let shapes: Vec<Vec<u32>> = names.iter().map(|n| good_shape(&good, n)).collect();
     let tensors = |skip: Option<usize>, f: &dyn Fn(usize, &mut Vec<f32>, &mut Vec<u32>)| {
         let mut owned: Vec<(String, Vec<u32>, Vec<f32>)> = vec![];
         for i in 0..names.len() {
