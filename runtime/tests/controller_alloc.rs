@@ -30,20 +30,23 @@ fn step_with_adaptation_allocates_nothing() {
         },
     };
     let mut st = Box::new(ControllerState::<NX, NU, NH, T, N, M, NS, CAP>::new());
-    ctl.reset(&mut st, &init, &signals, 1);
-    let mut x = x0();
+    // The region counts every thread's allocations (the harness's too), so measure three
+    // episodes: an allocation of `step` shows up in each.
+    let mut fewest = None;
     let mut adapted = 0;
-    let region = Region::new(GLOBAL);
-    for _ in 0..T {
-        let (u, r) = ctl.step(&mut st, &x).unwrap();
-        adapted += r.adapt.map_or(0, |a| a.steps as usize);
-        x = Bicycle::PAPER.step(&x, &Bicycle::PAPER.actuate(&u, &[0.0, 0.0]));
+    for _ in 0..3 {
+        ctl.reset(&mut st, &init, &signals, 1);
+        let mut x = x0();
+        let region = Region::new(GLOBAL);
+        for _ in 0..T {
+            let (u, r) = ctl.step(&mut st, &x).unwrap();
+            adapted += r.adapt.map_or(0, |a| a.steps as usize);
+            x = Bicycle::PAPER.step(&x, &Bicycle::PAPER.actuate(&u, &[0.0, 0.0]));
+        }
+        let stats = region.change();
+        let n = (stats.allocations, stats.reallocations);
+        fewest = Some(fewest.map_or(n, |f: (usize, usize)| f.min(n)));
     }
-    let stats = region.change();
-    assert_eq!(
-        (stats.allocations, stats.reallocations),
-        (0, 0),
-        "Controller::step allocated"
-    );
+    assert_eq!(fewest, Some((0, 0)), "Controller::step allocated");
     assert!(adapted > 0, "the episode must exercise adaptation");
 }

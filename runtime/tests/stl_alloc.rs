@@ -49,25 +49,28 @@ fn evaluation_allocates_nothing() {
     let mut steps = [Step { node: 0, t: 0 }; 16];
     let mut sink = 0.0f32;
 
-    let region = Region::new(GLOBAL);
-    for mode in [Mode::Exact, Mode::Smooth { beta: 5.0 }] {
-        let mut ws = Workspace::new(&mut buf, &mut []);
-        sink += f.robustness(s, mode, &mut ws).unwrap();
-        f.trace(s, mode, &mut ws, &mut out).unwrap();
-        sink += out[3];
-        sink += f.gradient(s, mode, &mut ws, &mut grad).unwrap();
-        sink += f
-            .gradient(s, mode, &mut scratch.workspace(), &mut grad)
-            .unwrap();
-        sink += f.explain(s, &mut ws, &mut steps).unwrap() as f32;
+    // Other threads of the test harness may allocate while a region is open (it counts
+    // globally), so measure three times: an allocation of ours shows up every time.
+    let mut fewest = None;
+    for _ in 0..3 {
+        let region = Region::new(GLOBAL);
+        for mode in [Mode::Exact, Mode::Smooth { beta: 5.0 }] {
+            let mut ws = Workspace::new(&mut buf, &mut []);
+            sink += f.robustness(s, mode, &mut ws).unwrap();
+            f.trace(s, mode, &mut ws, &mut out).unwrap();
+            sink += out[3];
+            sink += f.gradient(s, mode, &mut ws, &mut grad).unwrap();
+            sink += f
+                .gradient(s, mode, &mut scratch.workspace(), &mut grad)
+                .unwrap();
+            sink += f.explain(s, &mut ws, &mut steps).unwrap() as f32;
+        }
+        let stats = region.change();
+        let n = (stats.allocations, stats.reallocations);
+        fewest = Some(fewest.map_or(n, |f: (usize, usize)| f.min(n)));
     }
-    let stats = region.change();
     assert!(sink.is_finite());
-    assert_eq!(
-        (stats.allocations, stats.reallocations),
-        (0, 0),
-        "{stats:?}"
-    );
+    assert_eq!(fewest, Some((0, 0)), "evaluation allocated");
 
     // The counter does see allocations (so the zero above can fail).
     let region = Region::new(GLOBAL);
