@@ -1,6 +1,6 @@
 //! Online adaptation (Algorithm 2 of the paper): estimate the expected robustness of the
 //! predicted trajectory over `M` disturbance samples; while it is negative and fewer than
-//! `N_gd` steps were taken, take one optimiser step on the head along ∇E[ρ].
+//! `N_gd` steps were taken, take one optimiser step on the head along ∇E\[ρ\].
 //!
 //! Worst-case work per call is fixed by `(M, N_gd, K)`: one forward pass of `M` rollouts, then
 //! per step `M` forward+backward passes and `M` forward passes. A step that yields a non-finite
@@ -42,9 +42,9 @@ impl Default for AdaptConfig {
 /// What an adaptation call did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdaptReport {
-    /// E[ρ] with the head as it was on entry.
+    /// E\[ρ\] with the head as it was on entry.
     pub rho_before: f32,
-    /// E[ρ] with the head as it is on return.
+    /// E\[ρ\] with the head as it is on return.
     pub rho_after: f32,
     /// Optimiser steps kept.
     pub steps: u8,
@@ -187,7 +187,7 @@ impl<
     }
 }
 
-/// Everything an estimate of E[ρ] reads: the closed loop, the spec, where the prediction
+/// Everything an estimate of E\[ρ\] reads: the closed loop, the spec, where the prediction
 /// starts, the observed history and the disturbance samples (`w[m][k]`, `k < steps`).
 pub struct Estimate<
     'a,
@@ -238,7 +238,7 @@ impl<
         Ok(())
     }
 
-    /// E[ρ] with head `head`.
+    /// E\[ρ\] with head `head`.
     pub fn value<const N: usize>(
         &self,
         head: Dense<'_, NH, NU>,
@@ -267,7 +267,7 @@ impl<
         Ok(sum / self.w.len() as f32)
     }
 
-    /// E[ρ] with head `head`, and ∂E[ρ]/∂head accumulated into `grad`. With `gates` the
+    /// E\[ρ\] with head `head`, and ∂E\[ρ\]/∂head accumulated into `grad`. With `gates` the
     /// full tape mode is used, otherwise gates are recomputed; both give the same bits.
     pub fn value_and_grad<const N: usize>(
         &self,
