@@ -27,3 +27,4 @@ impl Outcome {
         }
     }
 }
+pub mod train;

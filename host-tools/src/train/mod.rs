@@ -1,0 +1,3 @@
+//! Offline synthesis (Algorithm 1 of the paper) on the host.
+
+pub mod objective;
