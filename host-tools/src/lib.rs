@@ -3,10 +3,12 @@
 //! Every command's logic lives in a module here; `main.rs` only parses arguments, calls into the
 //! library and turns errors into one line on stderr with exit status 2.
 
+pub mod demos;
 pub mod signal_csv;
 pub mod spec;
 pub mod spec_cmd;
 pub mod spec_eval;
+pub mod task;
 
 /// How a command that ran to completion came out. Errors (bad input, unreadable files) are
 /// not outcomes: the binary reports them with exit status 2.

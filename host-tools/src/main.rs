@@ -9,7 +9,9 @@ use std::io::{self, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tfstl_tools::Outcome;
+use tfstl_tools::demos::{self, GenerateOptions};
 use tfstl_tools::spec_cmd::{self, EvalOptions, SpecInput};
+use tfstl_tools::task::Task;
 
 /// Exit status for errors (bad input, unreadable files, internal errors).
 const EXIT_ERROR: u8 = 2;
@@ -27,6 +29,9 @@ enum Command {
     /// STL specifications: check them, evaluate robustness on recorded signals.
     #[command(subcommand)]
     Spec(SpecCommand),
+    /// Expert demonstrations: generate human-like runs, import recorded ones, plot them.
+    #[command(subcommand)]
+    Demos(DemosCommand),
     /// Panics on purpose, so tests can check that the panic hook reports one line.
     #[command(hide = true)]
     InternalPanic,
@@ -91,6 +96,94 @@ struct EvalArgs {
     explain: bool,
 }
 
+#[derive(Subcommand)]
+enum DemosCommand {
+    /// Drive the task like a person with a joystick; keep runs that satisfy the spec.
+    Generate(GenerateArgs),
+    /// Validate demonstration CSVs recorded elsewhere and write them in canonical form.
+    Import(ImportArgs),
+    /// Draw the demonstrations of a folder over their environments (PNG).
+    Plot(PlotArgs),
+}
+
+/// The task: a built-in name or a TOML file.
+#[derive(Args)]
+struct TaskArg {
+    /// Built-in task name (`coverage`) or path to a task TOML file.
+    #[arg(long, value_name = "NAME|FILE", default_value = "coverage")]
+    task: String,
+}
+
+#[derive(Args)]
+struct GenerateArgs {
+    #[command(flatten)]
+    task: TaskArg,
+    /// Number of demonstrations.
+    #[arg(long, default_value_t = 32)]
+    count: usize,
+    /// Seed (the same seed writes byte-identical files).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder.
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Replace the demonstrations already in DIR.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Args)]
+struct ImportArgs {
+    #[command(flatten)]
+    task: TaskArg,
+    /// Demonstration CSV files (`# tfstl-demo v1 ...` comment, header t,x,y,psi,V,a,delta).
+    #[arg(required = true, value_name = "FILES")]
+    files: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Replace the demonstrations already in DIR.
+    #[arg(long)]
+    force: bool,
+    /// Keep runs that violate the spec (rho <= 0) instead of failing.
+    #[arg(long)]
+    allow_violating: bool,
+}
+
+#[derive(Args)]
+struct PlotArgs {
+    #[command(flatten)]
+    task: TaskArg,
+    /// Demonstration folder (with index.json).
+    #[arg(value_name = "DIR")]
+    dir: PathBuf,
+    /// PNG file to write.
+    #[arg(short, long, value_name = "PNG")]
+    out: PathBuf,
+}
+
+fn demos_cmd(c: DemosCommand, out: &mut dyn Write) -> Result<Outcome> {
+    Ok(match c {
+        DemosCommand::Generate(a) => {
+            let task = Task::load(&a.task.task)?;
+            let opts = GenerateOptions {
+                count: a.count,
+                seed: a.seed,
+                ..GenerateOptions::default()
+            };
+            demos::cmd::generate(&task, &opts, &a.out, a.force, out)?
+        }
+        DemosCommand::Import(a) => {
+            let task = Task::load(&a.task.task)?;
+            demos::cmd::import(&task, &a.files, &a.out, a.force, a.allow_violating, out)?
+        }
+        DemosCommand::Plot(a) => {
+            let task = Task::load(&a.task.task)?;
+            demos::cmd::plot(&task, &a.dir, &a.out, out)?
+        }
+    })
+}
+
 fn parse_beta(s: &str) -> Result<f32, String> {
     match s.parse::<f32>() {
         Ok(b) if b.is_finite() && b > 0.0 => Ok(b),
@@ -109,6 +202,7 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
             };
             spec_cmd::eval(&a.spec.input(), &a.signals, &opts, out)?
         }
+        Command::Demos(c) => demos_cmd(c, out)?,
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
 }

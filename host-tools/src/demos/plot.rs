@@ -1,0 +1,188 @@
+//! Small multiples of demonstrations over their environments, as PNG (plotters, bitmap
+//! backend, the embedded DejaVu Sans font: no system fonts needed).
+//!
+//! One panel per run, in index order, eight to a row: the world window with the initial set
+//! (grey box) and the task's regions as discs or boxes (cover blue, avoid red, goal green, any
+//! other region grey), the run's path in its own colour with a dot per sample (dots bunch up
+//! where the car is slow), a ring at the start and a filled dot at the end, and a caption
+//! with the run's number, environment and ρ.
+
+use super::{Demo, DemoError};
+use crate::task::{Channel, Shape, Task};
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// DejaVu Sans (see `host-tools/assets/DejaVuSans-LICENSE.txt`).
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+/// The family name the embedded font is registered under.
+const FAMILY: &str = "sans-serif";
+/// Panel width in pixels; the height adds the caption so the map itself is square.
+const PANEL: u32 = 300;
+/// Caption height in a panel.
+const CAPTION: u32 = 24;
+/// Panels per row at most.
+const COLS: usize = 8;
+
+fn font() -> Result<(), DemoError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(DemoError::Plot("the embedded font did not load".into()))
+    }
+}
+
+fn plot_err(e: impl std::fmt::Display) -> DemoError {
+    DemoError::Plot(e.to_string())
+}
+
+/// A colour per run: evenly spaced hues, darkened for contrast on white.
+fn run_colour(i: usize) -> RGBColor {
+    let h = (i as f64 * 0.618_034) % 1.0;
+    let (r, g, b) = hsv(h, 0.85, 0.75);
+    RGBColor(r, g, b)
+}
+
+fn hsv(h: f64, s: f64, v: f64) -> (u8, u8, u8) {
+    let k = |n: f64| {
+        let k = (n + h * 6.0) % 6.0;
+        v - v * s * k.min(4.0 - k).clamp(0.0, 1.0)
+    };
+    let c = |x: f64| (x * 255.0).round().clamp(0.0, 255.0) as u8;
+    (c(k(5.0)), c(k(3.0)), c(k(1.0)))
+}
+
+/// The outline of `shape` as a polygon in world coordinates.
+fn outline(shape: &Shape) -> Vec<(f64, f64)> {
+    match *shape {
+        Shape::Disc { centre, radius } => (0..96)
+            .map(|k| {
+                let t = std::f64::consts::TAU * k as f64 / 96.0;
+                (
+                    centre[0] as f64 + radius as f64 * libm::cos(t),
+                    centre[1] as f64 + radius as f64 * libm::sin(t),
+                )
+            })
+            .collect(),
+        Shape::Box { lo, hi } => {
+            let (a, b, c, d) = (lo[0] as f64, lo[1] as f64, hi[0] as f64, hi[1] as f64);
+            vec![(a, b), (c, b), (c, d), (a, d)]
+        }
+    }
+}
+
+/// Fill colour of a region by its role in the task's `[driver]` (or grey).
+fn region_colour(task: &Task, i: usize) -> RGBColor {
+    match task.driver() {
+        Some(r) if r.cover == i => RGBColor(120, 160, 235),
+        Some(r) if r.avoid == i => RGBColor(230, 110, 100),
+        Some(r) if r.goal == i => RGBColor(110, 200, 120),
+        _ => RGBColor(170, 170, 170),
+    }
+}
+
+/// Draws `demos` of `task` as small multiples into the PNG file `out`.
+pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
+    if demos.is_empty() {
+        return Err(DemoError::Plot("no demonstrations to draw".into()));
+    }
+    font()?;
+    let n = demos.len();
+    let cols = n.min(COLS);
+    let rows = n.div_ceil(cols);
+    let title_h = 44u32;
+    let size = (
+        cols as u32 * PANEL,
+        rows as u32 * (PANEL + CAPTION) + title_h,
+    );
+    let root = BitMapBackend::new(out, size).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (top, body) = root.split_vertically(title_h);
+    let (lo, hi) = task.env_range();
+    let title = format!(
+        "{} demonstrations of task `{}` (environments drawn from [{}] .. [{}]); dots every {} s",
+        n,
+        task.name(),
+        lo.iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        hi.iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        task.dynamics().dt
+    );
+    top.draw(&Text::new(
+        title,
+        (12, 12),
+        (FAMILY, 20).into_font().color(&BLACK),
+    ))
+    .map_err(plot_err)?;
+    let panels = body.split_evenly((rows, cols));
+    let world = task.world();
+    for (i, (d, area)) in demos.iter().zip(panels.iter()).enumerate() {
+        let env_text = task
+            .env_names()
+            .iter()
+            .zip(d.env.params())
+            .map(|(k, v)| format!("{k}={v:.2}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let caption = format!("#{i} {env_text} ρ={:.3}", d.rho);
+        let mut chart = ChartBuilder::on(area)
+            .margin(6)
+            .caption(caption, (FAMILY, 15))
+            .build_cartesian_2d(world.x[0]..world.x[1], world.y[0]..world.y[1])
+            .map_err(plot_err)?;
+        chart
+            .plotting_area()
+            .fill(&RGBColor(250, 250, 250))
+            .map_err(plot_err)?;
+        for (c, shape) in task.channels().iter().zip(task.channel_shapes(&d.env)) {
+            let colour = match *c {
+                Channel::Initial => RGBColor(200, 200, 200),
+                Channel::Region(r) => region_colour(task, r),
+            };
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    outline(&shape),
+                    colour.mix(0.45).filled(),
+                )))
+                .map_err(plot_err)?;
+        }
+        let colour = run_colour(i);
+        let pts: Vec<(f64, f64)> = d
+            .states
+            .iter()
+            .map(|x| (x[0] as f64, x[1] as f64))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
+            .map_err(plot_err)?;
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 2, colour.filled())))
+            .map_err(plot_err)?;
+        if let (Some(&first), Some(&last)) = (pts.first(), pts.last()) {
+            chart
+                .draw_series([
+                    Circle::new(first, 5, BLACK.stroke_width(2)),
+                    Circle::new(last, 5, BLACK.filled()),
+                ])
+                .map_err(plot_err)?;
+        }
+        // Panel border.
+        chart
+            .plotting_area()
+            .draw(&Rectangle::new(
+                [(world.x[0], world.y[0]), (world.x[1], world.y[1])],
+                RGBColor(160, 160, 160).stroke_width(1),
+            ))
+            .map_err(plot_err)?;
+    }
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
