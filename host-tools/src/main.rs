@@ -119,8 +119,8 @@ struct GenerateArgs {
     #[command(flatten)]
     task: TaskArg,
     /// Number of demonstrations.
-    #[arg(long, default_value_t = 32)]
-    count: usize,
+    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    count: u32,
     /// Seed (the same seed writes byte-identical files).
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -167,7 +167,7 @@ fn demos_cmd(c: DemosCommand, out: &mut dyn Write) -> Result<Outcome> {
         DemosCommand::Generate(a) => {
             let task = Task::load(&a.task.task)?;
             let opts = GenerateOptions {
-                count: a.count,
+                count: a.count as usize,
                 seed: a.seed,
                 ..GenerateOptions::default()
             };

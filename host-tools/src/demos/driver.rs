@@ -2,22 +2,29 @@
 //!
 //! The driver looks at the car every sample and decides where to point the stick:
 //!
-//! * **where to go** — pure pursuit of a look-ahead point on a route: from the start to an aim
-//!   point inside the cover disc, then round the avoid disc on its *natural* side (the one that
-//!   gives the shorter path from the cover disc's centre to the goal's, decided per environment)
-//!   with a personal clearance, to a stop point inside the goal;
+//! * **where to go** — pure pursuit of a look-ahead point on a route planned at the start:
+//!   into the cover disc along a line between the way the person arrives and the way they will
+//!   leave, through an aim point near its centre, then round the avoid disc on its *natural*
+//!   side ([`Scene::natural_side`]: the shorter way from the cover disc's centre to the goal's,
+//!   decided per environment) with a personal clearance and no turn tighter than the car can
+//!   make, to a stop point near the goal's centre. When holding the steering would run the car
+//!   into the avoid disc within the next couple of seconds, the person steers away (the nearest
+//!   steering that clears);
 //! * **how fast** — a preferred cruising speed, braking early (comfortable deceleration, with
 //!   anticipation) so as to be slow when entering the cover disc; creeping through it, slower
 //!   still when the far edge comes close, until it has been inside for a few samples more than
-//!   the spec needs; then on to the goal, braking to a stop at the stop point and holding the
-//!   brake;
+//!   the spec needs; then on to the goal, braking towards the stop point, braking hard once
+//!   well inside the goal (or past the stop point) and holding the brake;
 //! * **the stick** — the commanded `(a, δ)` reaches the car through a first-order lag (the
 //!   person's reaction) and rate limits (how fast a thumb moves), with a little slowly varying
 //!   tremor, so controls are smooth and never bang-bang; the first samples may pass before the
 //!   person reacts at all.
 //!
-//! Everything personal — speeds, braking, look-ahead, lag, clearance, aim and stop offsets,
-//! how many extra samples to linger — is drawn per trial ([`Style::sample`]).
+//! Everything personal — speeds, braking, look-ahead, lag, rate limits, tremor, clearance,
+//! aim and stop offsets, the line through the cover disc, how many extra samples to linger —
+//! is drawn per trial ([`Style::sample`]). Nothing here guarantees success: the caller
+//! ([`super::generate`]) keeps a run only if it satisfies the spec and passed the avoid disc
+//! on the natural side ([`Scene::passed_side`]).
 
 use super::path::{Path, Side, around, around_turning, dist, length, wrap};
 use crate::task::{DriverRoles, Env, NU, NX, Shape, Task};
@@ -67,6 +74,11 @@ pub struct Style {
     pub keep_off: f64,
     /// How far before the aim point the route enters along the line it leaves by (m).
     pub entry: f64,
+    /// Direction of the line through the cover disc: 0 = the way the person arrives, 1 = the
+    /// way they leave towards the avoid disc.
+    pub chord_blend: f64,
+    /// How far past the aim point the line through the cover disc runs (m).
+    pub chord_ahead: f64,
     /// How deep inside the goal the person starts braking to a stop (m).
     pub goal_margin: f64,
     /// Stop point offset from the goal's centre (m).
@@ -110,6 +122,8 @@ impl Style {
         let turn_scale = u(1.02, 1.2);
         let entry = u(0.8, 1.5);
         let goal_margin = u(0.3, 0.45);
+        let chord_blend = u(0.3, 1.0);
+        let chord_ahead = u(0.3, 1.2);
         let delay = (u(0.0, 3.0) as usize).min(2);
         let aim = offset(rng, 0.3, 0.6);
         let stop = offset(rng, 0.15, 0.3);
@@ -135,6 +149,8 @@ impl Style {
             keep_off,
             entry,
             goal_margin,
+            chord_blend,
+            chord_ahead,
             stop,
             delay,
         }
@@ -276,23 +292,38 @@ pub fn drive(
     let (c_goal, r_goal) = scene.goal;
     let aim = [c_cov[0] + style.aim[0], c_cov[1] + style.aim[1]];
     let stop = [c_goal[0] + style.stop[0], c_goal[1] + style.stop[1]];
-    let cover_speed = roles.cover_speed as f64 - 0.5;
+    // Below the spec's speed limit with a margin (0.5 m/s for coverage's 2 m/s).
+    let cover_speed = roles.cover_speed as f64 * 0.75_f64.max(1.0 - 0.5 / roles.cover_speed as f64);
+    let v_cover = style.v_cover.min(cover_speed);
     let dwell = roles.cover_samples + style.cover_extra;
     let alpha = style.tau.map(|t| 1.0 - libm::exp(-dt / t));
 
-    // The route: into the cover disc along the line it will leave by, then round the avoid
-    // disc to the stop point.
+    // The route: through the cover disc along a line between the way the person arrives and
+    // the way they will leave, then round the avoid disc to the stop point.
     let turn_r = car.min_turn_radius(hi[1] as f64) * style.turn_scale;
-    let onward = around_turning(aim, stop, c_obs, r_obs + style.clearance, turn_r, side);
-    let exit = onward.get(1).copied().unwrap_or(stop);
-    let d_exit = dist(exit, aim).max(1e-9);
-    let back = style.entry.min(r_cov - style.cover_margin);
-    let entry = [
-        aim[0] - back * (exit[0] - aim[0]) / d_exit,
-        aim[1] - back * (exit[1] - aim[1]) / d_exit,
-    ];
     let route_start = [x0[0] as f64, x0[1] as f64];
-    let mut route = vec![route_start, entry];
+    let unit = |a: [f64; 2], b: [f64; 2]| {
+        let l = dist(a, b).max(1e-9);
+        [(b[0] - a[0]) / l, (b[1] - a[1]) / l]
+    };
+    let leave = around_turning(aim, stop, c_obs, r_obs + style.clearance, turn_r, side);
+    let u_out = unit(aim, leave.get(1).copied().unwrap_or(stop));
+    let u_in = unit(route_start, aim);
+    let w = style.chord_blend;
+    let chord = unit(
+        [0.0, 0.0],
+        [
+            w * u_out[0] + (1.0 - w) * u_in[0],
+            w * u_out[1] + (1.0 - w) * u_in[1],
+        ],
+    );
+    let inner = r_cov - style.cover_margin;
+    let back = style.entry.min(inner);
+    let entry = [aim[0] - back * chord[0], aim[1] - back * chord[1]];
+    let ahead = style.chord_ahead.min(inner);
+    let out = [aim[0] + ahead * chord[0], aim[1] + ahead * chord[1]];
+    let onward = around_turning(out, stop, c_obs, r_obs + style.clearance, turn_r, side);
+    let mut route = vec![route_start, entry, aim];
     route.extend(onward);
     let path = Path::new(route);
     // Where the route leaves the inner part of the cover disc the person still counts as in.
@@ -380,13 +411,13 @@ pub fn drive(
                 let d_in = (dist(p, c_cov) - (r_cov - style.cover_margin) - anticipate).max(0.0);
                 style
                     .v_cruise_in
-                    .min((style.v_cover * style.v_cover + 2.0 * style.decel * d_in).sqrt())
+                    .min((v_cover * v_cover + 2.0 * style.decel * d_in).sqrt())
             }
             Phase::Cover => {
                 let left = (dwell - inside) as f64;
                 let ahead = chord_ahead(p, psi, c_cov, r_cov - stay);
                 let room = ((s_exit - progress).min(ahead + 0.2) - anticipate).max(0.0);
-                style.v_cover.min(room / ((left + 1.0) * dt))
+                v_cover.min(room / ((left + 1.0) * dt))
             }
             Phase::ToGoal => {
                 let near = dist(p, stop);

@@ -1,6 +1,32 @@
 //! Tasks as data: dynamics, horizon, environment sampling, regions, initial set, spec and
 //! signal maps, read from a TOML file (the paper's coverage task ships as
-//! `tasks/coverage.toml` and is built in as [`COVERAGE_TOML`]).
+//! `tasks/coverage.toml` and is built in as [`COVERAGE_TOML`]; `--task coverage` uses the
+//! built-in copy, `--task PATH.toml` another file).
+//!
+//! # Task files
+//!
+//! `tasks/coverage.toml` is the commented reference. Keys (unknown keys are rejected; every
+//! error names the key, or the line and column, and what is wrong):
+//!
+//! | key | meaning |
+//! |---|---|
+//! | `name` | letters, digits, `_`, `-`; written into demonstration files |
+//! | `horizon` | control steps `T` (trajectories have `T + 1` states) |
+//! | `spec` | STL text (DESIGN §4, definitions allowed) over the signal names |
+//! | `[dynamics]` | bicycle `l_r`, `l_f`, `dt`, `v_min`, `v_max`, `u_min`/`u_max` = `[a, δ]`, `disturbance_std` |
+//! | `[env]` | `names`, training range `lo`/`hi` (each `~ U[lo, hi)`), optional `ood` |
+//! | `[initial]` | `lo`/`hi` of the initial-state box over `[x, y, ψ, V]` |
+//! | `[world]` | square window `x = [lo, hi]`, `y = [lo, hi]` the images cover |
+//! | `[image]` | `channels`: `"initial"` (the initial set's `(x, y)` box) or region names |
+//! | `[driver]` | optional roles for `tfstl demos generate`: `cover`, `cover_samples`, `cover_speed`, `avoid`, `goal`, `goal_speed` |
+//! | `[[regions]]` | `name`, `shape = "disc"` (`centre`, `radius`) or `"box"` (`lo`, `hi`), `moves = [{ field, param, coeff }]`: `field += coeff · env[param]` |
+//! | `[[signals]]` | `name` and either `distance_to = REGION` with `xy = [x index, y index]` (signed distance, negative inside) or `component = INDEX` |
+//!
+//! A region's numbers are its value at the zero environment; its moves make it affine in the
+//! environment, which is exactly what the runtime's [`SignalTemplate`] stores, so
+//! [`Task::signals_template`] can be shipped to a device and instantiated there per
+//! environment. Regions are checked at the corners of the environment range (and `ood`):
+//! affine moves then keep them valid everywhere in between.
 //!
 //! ```
 //! use tfstl::rng::Rng;
