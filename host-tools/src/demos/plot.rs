@@ -5,7 +5,7 @@
 //! (grey box) and the task's regions as discs or boxes (cover blue, avoid red, goal green, any
 //! other region grey), the run's path in its own colour with a dot per sample (dots bunch up
 //! where the car is slow), a ring at the start and a filled dot at the end, and a caption
-//! with the run's number, environment and ρ.
+//! with the run's number, environment and ρ. At most [`MAX_PANELS`] runs are drawn.
 
 use super::{Demo, DemoError};
 use crate::task::{Channel, Shape, Task};
@@ -24,6 +24,8 @@ const PANEL: u32 = 300;
 const CAPTION: u32 = 24;
 /// Panels per row at most.
 const COLS: usize = 8;
+/// Panels drawn at most (the first ones; the title says how many there are).
+pub const MAX_PANELS: usize = 96;
 
 fn font() -> Result<(), DemoError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
@@ -90,6 +92,8 @@ pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
         return Err(DemoError::Plot("no demonstrations to draw".into()));
     }
     font()?;
+    let total = demos.len();
+    let demos = &demos[..total.min(MAX_PANELS)];
     let n = demos.len();
     let cols = n.min(COLS);
     let rows = n.div_ceil(cols);
@@ -102,9 +106,13 @@ pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
     root.fill(&WHITE).map_err(plot_err)?;
     let (top, body) = root.split_vertically(title_h);
     let (lo, hi) = task.env_range();
+    let shown = if n < total {
+        format!("the first {n} of {total}")
+    } else {
+        n.to_string()
+    };
     let title = format!(
-        "{} demonstrations of task `{}` (environments drawn from [{}] .. [{}]); dots every {} s",
-        n,
+        "{shown} demonstrations of task `{}` (environments drawn from [{}] .. [{}]); dots every {} s",
         task.name(),
         lo.iter()
             .map(|v| v.to_string())
