@@ -223,12 +223,12 @@ fn csv_round_trips_bit_for_bit() {
             let v = [0.0, -0.0, 5.0, f32::from_bits(1), 2.5e-3][k % 5];
             states.push([any(), any(), any(), v]);
         }
-        let controls = (0..55)
+        let controls = (0..55usize)
             .map(|k| {
                 let f = (k as f32) / 55.0;
                 [
                     lo[0] + f * (hi[0] - lo[0]),
-                    if k % 2 == 0 { -0.0 } else { hi[1] },
+                    if k.is_multiple_of(2) { -0.0 } else { hi[1] },
                 ]
             })
             .collect();
