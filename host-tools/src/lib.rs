@@ -7,6 +7,7 @@ pub mod signal_csv;
 pub mod spec;
 pub mod spec_cmd;
 pub mod spec_eval;
+pub mod tfw;
 
 /// How a command that ran to completion came out. Errors (bad input, unreadable files) are
 /// not outcomes: the binary reports them with exit status 2.
