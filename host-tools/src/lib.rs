@@ -3,6 +3,9 @@
 //! Every command's logic lives in a module here; `main.rs` only parses arguments, calls into the
 //! library and turns errors into one line on stderr with exit status 2.
 
+pub mod convert;
+pub mod inspect;
+pub mod rollout_cmd;
 pub mod signal_csv;
 pub mod spec;
 pub mod spec_cmd;

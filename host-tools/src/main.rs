@@ -3,6 +3,8 @@
 //! Exit status: 0 done / passed, 1 checked and failed, 2 bad input or any other error (one
 //! line on stderr, never a Rust panic message).
 
+mod cli_weights;
+
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use std::io::{self, Write};
@@ -27,6 +29,14 @@ enum Command {
     /// STL specifications: check them, evaluate robustness on recorded signals.
     #[command(subcommand)]
     Spec(SpecCommand),
+    /// Convert a PyTorch (safetensors) or JSON model into a .tfw weights blob.
+    Convert(cli_weights::ConvertArgs),
+    /// Write a .tfw blob back as safetensors or JSON (convert gives the same blob back).
+    Export(cli_weights::ExportArgs),
+    /// Show what a .tfw blob holds and what a firmware needs to run it.
+    Inspect(cli_weights::InspectArgs),
+    /// Run one closed-loop episode of a blob's controller; CSV of states and controls, then rho.
+    Rollout(cli_weights::RolloutArgs),
     /// Panics on purpose, so tests can check that the panic hook reports one line.
     #[command(hide = true)]
     InternalPanic,
@@ -109,6 +119,10 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
             };
             spec_cmd::eval(&a.spec.input(), &a.signals, &opts, out)?
         }
+        Command::Convert(a) => cli_weights::convert(a, out)?,
+        Command::Export(a) => cli_weights::export(a, out)?,
+        Command::Inspect(a) => cli_weights::inspect(a, out)?,
+        Command::Rollout(a) => cli_weights::rollout(a, out)?,
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
 }

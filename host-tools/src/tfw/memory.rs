@@ -30,8 +30,14 @@ pub struct StateSizes {
 
 type Grid<X> = [[[[[X; 4]; 4]; 4]; 4]; 4];
 
-fn at<const NH: usize, const T: usize, const N: usize, const M: usize, const CAP: usize, const NS: usize>()
--> StateSizes {
+fn at<
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const CAP: usize,
+    const NS: usize,
+>() -> StateSizes {
     StateSizes {
         controller: size_of::<ControllerState<NX, NU, NH, T, N, M, NS, CAP>>(),
         tape: size_of::<Tape<NX, NU, NH, T, N>>(),
@@ -211,7 +217,10 @@ mod tests {
     fn config_size_matches_direct_instantiation() {
         assert_eq!(config_size(15, 4, 2), size_of::<ModelConfig<15, 4, 2>>());
         assert_eq!(config_size(32, 8, 8), size_of::<ModelConfig<32, 8, 8>>());
-        assert_eq!(config_size(256, 16, 16), size_of::<ModelConfig<256, 16, 16>>());
+        assert_eq!(
+            config_size(256, 16, 16),
+            size_of::<ModelConfig<256, 16, 16>>()
+        );
         assert_eq!(config_size(5, 3, 1), size_of::<ModelConfig<5, 3, 1>>());
         assert_eq!(config_size(1, 1, 0), size_of::<ModelConfig<1, 1, 1>>());
     }

@@ -182,7 +182,10 @@ impl TfwFile {
             // The runtime views f32 data in place: 4-byte alignment within the blob.
             let at = t.data.as_ptr() as usize - bytes.as_ptr() as usize;
             if at % 4 != 0 || t.data.len() % 4 != 0 {
-                return Err(format!("blob tensor `{}` is misaligned or malformed", t.name));
+                return Err(format!(
+                    "blob tensor `{}` is misaligned or malformed",
+                    t.name
+                ));
             }
             tensors.push(Tensor {
                 name: t.name.to_owned(),

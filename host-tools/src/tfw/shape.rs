@@ -202,7 +202,10 @@ impl ModelShape {
             .iter()
             .find(|t| !expected.iter().any(|e| e.name == t.name))
         {
-            return Err(format!("blob has tensor `{}`, which this model does not use", t.name));
+            return Err(format!(
+                "blob has tensor `{}`, which this model does not use",
+                t.name
+            ));
         }
         let mut out = Vec::with_capacity(expected.len());
         for e in &expected {

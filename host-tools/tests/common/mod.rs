@@ -1,0 +1,192 @@
+//! Test models: seeded random weights at supported shapes, the coverage configuration, and
+//! temporary files.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use tfstl::adapt::AdaptConfig;
+use tfstl::dynamics::Bicycle;
+use tfstl::encoder::{CnnParams, InitStateParams, MlpEncoderParams};
+use tfstl::model::ModelParams;
+use tfstl::nn::{DenseParams, LstmParams, ParamSet};
+use tfstl::policy::Standardise;
+use tfstl::rng::Rng;
+use tfstl::stl::{EnvTerm, MapField, SignalMap, SignalSet, SignalTemplate};
+use tfstl::weights::{EncoderLayout, Provenance, encode};
+use tfstl_tools::spec::{SignalNames, parse_host};
+use tfstl_tools::tfw::HostConfig;
+
+pub fn tfstl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tfstl"))
+        .args(args)
+        .output()
+        .expect("run tfstl")
+}
+
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8(o.stdout.clone()).expect("utf-8 stdout")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8(o.stderr.clone()).expect("utf-8 stderr")
+}
+
+/// Runs and expects success with empty stderr; returns stdout.
+pub fn ok(args: &[&str]) -> String {
+    let o = tfstl(args);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+    assert_eq!(stderr(&o), "", "{args:?}");
+    stdout(&o)
+}
+
+/// Runs and expects exit 2, nothing on stdout and one `error: ` line containing `want`.
+pub fn fails(args: &[&str], want: &str) -> String {
+    let o = tfstl(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(stdout(&o), "", "{args:?}");
+    assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(err.contains(want), "{args:?}: `{err}` lacks `{want}`");
+    err
+}
+
+/// A temporary path, removed on drop.
+pub struct Tmp(pub PathBuf);
+
+impl Tmp {
+    pub fn new(name: &str) -> Tmp {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let k = N.fetch_add(1, Ordering::Relaxed);
+        Tmp(std::env::temp_dir().join(format!("tfstl-w-{}-{k}-{name}", std::process::id())))
+    }
+
+    pub fn with(name: &str, contents: impl AsRef<[u8]>) -> Tmp {
+        let t = Tmp::new(name);
+        std::fs::write(&t.0, contents).expect("write temp file");
+        t
+    }
+
+    pub fn path(&self) -> &str {
+        self.0.to_str().expect("utf-8 temp path")
+    }
+
+    pub fn read(&self) -> Vec<u8> {
+        std::fs::read(&self.0).expect("read temp file")
+    }
+}
+
+impl Drop for Tmp {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+pub fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/fixtures/pytorch")
+        .join(name)
+}
+
+/// The coverage task's configuration (DESIGN §6) with the given standardisation.
+pub fn coverage_config() -> HostConfig {
+    let circle = |cx: f32, cy: f32, r: f32| SignalMap::Circle {
+        x: 0,
+        y: 1,
+        centre: [cx, cy],
+        radius: r,
+    };
+    let mut s = SignalSet::new();
+    s.push("d_cov", circle(0.0, 3.5, 2.0)).unwrap();
+    s.push("V", SignalMap::Component { index: 3 }).unwrap();
+    s.push("d_goal", circle(5.0, 13.0, 1.0)).unwrap();
+    s.push("d_obs", circle(2.5, 9.0, 1.5)).unwrap();
+    let mut t = SignalTemplate::fixed(s);
+    for (signal, coeff) in [(0, 1.0), (3, 0.5)] {
+        t.push_term(EnvTerm {
+            signal,
+            field: MapField::CentreX,
+            env: 0,
+            coeff,
+        })
+        .unwrap();
+    }
+    let mut names = SignalNames::fixed(["d_cov", "V", "d_goal", "d_obs"]);
+    let formula = parse_host(
+        "((F G[0,8] (d_cov < 0 & V < 2)) U (F G (d_goal < 0 & V < 0.5))) & G !(d_obs < 0)",
+        &mut names,
+    )
+    .unwrap();
+    HostConfig {
+        dynamics: Bicycle::PAPER,
+        input: Standardise {
+            mean: [5.0, 4.5, 1.5707964, 1.6],
+            std: [2.5, 5.0, 0.9, 1.1],
+        },
+        controls: Standardise {
+            mean: [0.0, 0.0],
+            std: [1.2, 0.15],
+        },
+        horizon: 55,
+        env_dim: 1,
+        formula,
+        signals: t,
+        adapt: AdaptConfig::default(),
+    }
+}
+
+pub fn provenance() -> Provenance<'static> {
+    Provenance {
+        producer: "host-tools tests",
+        source: "tests/common",
+        seed: 11,
+        created: "2026-02-03",
+        note: "random weights",
+    }
+}
+
+fn fill<P: ParamSet>(p: &mut P, seed: u64) {
+    let mut rng = Rng::new(seed);
+    for i in 0..P::TENSORS {
+        for v in p.tensor_mut(i) {
+            *v = 0.3 * rng.gaussian();
+        }
+    }
+}
+
+fn blob<EP: EncoderLayout, const NH: usize, const NE: usize>(
+    encoder: EP,
+    image: u16,
+    seed: u64,
+) -> Vec<u8> {
+    let mut p = Box::new(ModelParams::<EP, NH, NE> {
+        encoder,
+        init: InitStateParams::zeros(),
+        lstm: LstmParams::zeros(),
+        head: DenseParams::zeros(),
+    });
+    fill(&mut *p, seed);
+    encode(&*p, &coverage_config(), &provenance(), image).unwrap()
+}
+
+/// An MLP-encoder blob (1 parameter → code 16, NH 32).
+pub fn mlp_blob(seed: u64) -> Vec<u8> {
+    blob::<_, 32, 16>(MlpEncoderParams::<1, 16>::zeros(), 0, seed)
+}
+
+/// A CNN blob on 64-pixel images (code 4, NH 32), BatchNorm variances positive.
+pub fn cnn_blob(seed: u64) -> Vec<u8> {
+    let mut p = Box::new(ModelParams::<CnnParams<4, 4, 8>, 32, 4> {
+        encoder: CnnParams::zeros(),
+        init: InitStateParams::zeros(),
+        lstm: LstmParams::zeros(),
+        head: DenseParams::zeros(),
+    });
+    fill(&mut *p, seed);
+    for v in &mut p.encoder.bn_var {
+        *v = v.abs() + 0.1;
+    }
+    encode(&*p, &coverage_config(), &provenance(), 64).unwrap()
+}
