@@ -1,0 +1,235 @@
+//! Hostile input for the runtime decoder: raw damage (CRCs left alone) must always be an
+//! `Err`; structure-aware damage (CRCs repaired, so postcard, configuration and tensor checks
+//! run) must decode to a model that then runs, or be a typed `Err` — and nothing panics.
+//! Seeds: the golden MLP blob and a small CNN blob.
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use std::sync::Mutex;
+use tfstl::controller::{ControllerState, Strategy};
+use tfstl::encoder::{Cnn, CnnParams, CnnScratch, InitStateParams, MlpEncoder, MlpEncoderTape};
+use tfstl::model::ModelParams;
+use tfstl::nn::{DenseParams, LstmParams, ParamSet};
+use tfstl::weights::{AlignedBlob, BlobError, decode, encode};
+use tfstl_tests::mutate::{self, RawBlob};
+use tfstl_tests::tiny::{self, CAP, NE, NH, NP, NS, NT};
+
+/// Cases per property.
+const RAW_CASES: u32 = 10_000;
+const BODY_CASES: u32 = 4_000;
+const HEADER_CASES: u32 = 2_000;
+const SEMANTIC_CASES: u32 = 6_000;
+
+type Mlp<'a> = MlpEncoder<'a, NP, NE>;
+/// CNN on 64-pixel images: code 2 × 2.
+type SmallCnn<'a> = Cnn<'a, 4, 64, 4, 8, 17, 4, 2, 4>;
+type State = ControllerState<4, 2, NH, 55, 56, 4, NS, CAP>;
+
+fn mlp_seed() -> Vec<u8> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/golden/tiny.tfw");
+    std::fs::read(path).expect("golden/tiny.tfw")
+}
+
+fn cnn_seed() -> Vec<u8> {
+    let mut p = Box::new(ModelParams::<CnnParams<4, 4, 8>, NH, 4> {
+        encoder: CnnParams::zeros(),
+        init: InitStateParams::zeros(),
+        lstm: LstmParams::zeros(),
+        head: DenseParams::zeros(),
+    });
+    let mut k = 0usize;
+    for i in 0..<ModelParams<CnnParams<4, 4, 8>, NH, 4> as ParamSet>::TENSORS {
+        for v in p.tensor_mut(i) {
+            *v = 0.01 * (((7 * k) % 23) as f32 - 11.0);
+            k += 1;
+        }
+    }
+    p.encoder.bn_var = [0.5; 4];
+    encode(&*p, &tiny::config(), &tiny::provenance(), 64).expect("cnn seed")
+}
+
+/// What decoding saw, by outcome.
+#[derive(Default)]
+struct Seen {
+    ok: usize,
+    errors: Vec<String>,
+}
+
+impl Seen {
+    fn note(&mut self, r: &Result<(), BlobError>) {
+        match r {
+            Ok(()) => self.ok += 1,
+            Err(e) => {
+                let kind = format!("{e:?}");
+                let kind = kind.split(['(', ' ', '{']).next().unwrap_or("").to_owned();
+                if !self.errors.contains(&kind) {
+                    self.errors.push(kind);
+                }
+            }
+        }
+    }
+}
+
+/// Decodes with both seeds' types; a model that decodes is run (reset, TF*-1 steps).
+fn decode_and_run(bytes: &[u8]) -> [Result<(), BlobError>; 2] {
+    let a = AlignedBlob::new(bytes);
+    let mlp = decode::<Mlp, NH, NE, CAP, NS, NT>(a.bytes()).map(|d| {
+        let env = vec![5.0; d.model.config.env_dim as usize];
+        let mut scratch = MlpEncoderTape::zeros();
+        run(&d.model, &env, &[0.5], &mut scratch);
+    });
+    let cnn = decode::<SmallCnn, NH, 4, CAP, NS, NT>(a.bytes()).map(|d| {
+        let env = vec![5.0; d.model.config.env_dim as usize];
+        let image = Box::new([[[1.0f32; 64]; 64]; 4]);
+        let mut scratch = Box::new(CnnScratch::<4, 17, 4>::zeros());
+        run(&d.model, &env, &image, &mut scratch);
+    });
+    [mlp, cnn]
+}
+
+fn run<E: tfstl::model::EnvEncoder<NE2>, const NE2: usize>(
+    m: &tfstl::model::Model<'_, E, NH, NE2, CAP, NS, NT>,
+    env: &[f32],
+    input: &E::Input,
+    scratch: &mut E::Scratch,
+) {
+    let ctl = m.controller(Strategy::TfStar(1));
+    let mut st = Box::new(State::new());
+    let mut x = [4.5, -3.0, 1.3, 0.8];
+    if m.reset(&ctl, &mut st, env, input, &x, 1, scratch).is_err() {
+        return;
+    }
+    for _ in 0..3 {
+        match ctl.step(&mut st, &x) {
+            Ok((u, _)) => x = tfstl::dynamics::Dynamics::step(&m.config.dynamics, &x, &u),
+            Err(_) => break,
+        }
+    }
+}
+
+#[test]
+fn seeds_decode_and_the_mirror_writes_them_back() {
+    for (seed, cap_ok) in [(mlp_seed(), 0), (cnn_seed(), 1)] {
+        let r = decode_and_run(&seed);
+        assert!(r[cap_ok].is_ok(), "{:?}", r[cap_ok]);
+        assert_eq!(RawBlob::parse::<CAP, NS, NT>(&seed).write(), seed);
+    }
+}
+
+fn property(cases: u32, f: impl Fn(&mut tfstl::rng::Rng, &[u8]) -> Vec<u8>, raw: bool) -> Seen {
+    let seeds = [mlp_seed(), cnn_seed()];
+    let seen = Mutex::new(Seen::default());
+    let mut runner = TestRunner::new(Config {
+        cases,
+        failure_persistence: None,
+        ..Config::default()
+    });
+    runner
+        .run(&(any::<u64>(), 0..2usize), |(s, which)| {
+            let mut rng = tfstl::rng::Rng::new(s);
+            let bytes = f(&mut rng, &seeds[which]);
+            let r = decode_and_run(&bytes);
+            if raw {
+                prop_assert!(
+                    r.iter().all(Result::is_err),
+                    "raw mutation decoded: seed {s}"
+                );
+            }
+            let mut seen = seen.lock().unwrap();
+            seen.note(&r[which]);
+            Ok(())
+        })
+        .unwrap();
+    let s = seen.into_inner().unwrap();
+    eprintln!("ok {} errors {:?}", s.ok, s.errors);
+    s
+}
+
+#[test]
+fn raw_damage_is_always_rejected() {
+    let seen = property(RAW_CASES, |rng, b| mutate::mutate_raw(rng, b), true);
+    assert_eq!(seen.ok, 0);
+    for kind in [
+        "Truncated",
+        "HeaderChecksum",
+        "BodyChecksum",
+        "TrailingBytes",
+    ] {
+        assert!(
+            seen.errors.iter().any(|e| e == kind),
+            "{kind} never seen: {:?}",
+            seen.errors
+        );
+    }
+}
+
+#[test]
+fn repaired_body_bytes_are_typed_errors_or_models() {
+    let seen = property(
+        BODY_CASES,
+        |rng, b| mutate::mutate_body_repaired(rng, b),
+        false,
+    );
+    assert!(
+        seen.errors.iter().any(|e| e == "Malformed"),
+        "{:?}",
+        seen.errors
+    );
+}
+
+#[test]
+fn repaired_headers_are_typed_errors_or_models() {
+    let seen = property(
+        HEADER_CASES,
+        |rng, b| mutate::mutate_header_repaired(rng, b),
+        false,
+    );
+    for kind in [
+        "ShapeMismatch",
+        "UnsupportedVersion",
+        "Inconsistent",
+        "Truncated",
+    ] {
+        assert!(
+            seen.errors.iter().any(|e| e == kind),
+            "{kind} never seen: {:?}",
+            seen.errors
+        );
+    }
+}
+
+#[test]
+fn repaired_structure_edits_are_typed_errors_or_models() {
+    let seen = property(
+        SEMANTIC_CASES,
+        |rng, b| {
+            let mut raw = RawBlob::parse::<CAP, NS, NT>(b);
+            for _ in 0..1 + rng.next_u32() % 3 {
+                mutate::mutate_structure(rng, &mut raw);
+            }
+            if rng.next_u32() % 4 != 0 {
+                raw.sync_key();
+            }
+            raw.write()
+        },
+        false,
+    );
+    // Every layer of checks was reached, and some edits still give runnable models.
+    assert!(seen.ok > 0, "{:?}", seen.errors);
+    for kind in [
+        "Config",
+        "MissingTensor",
+        "TensorShape",
+        "NonFinite",
+        "UnexpectedTensor",
+        "DuplicateTensor",
+        "Malformed",
+        "Inconsistent",
+    ] {
+        assert!(
+            seen.errors.iter().any(|e| e == kind),
+            "{kind} never seen: {:?}",
+            seen.errors
+        );
+    }
+}
