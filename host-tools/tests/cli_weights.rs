@@ -222,7 +222,7 @@ fn rollout_prints_the_episode_and_its_exact_robustness() {
         "--x0",
         "4.5,-3,1.3,0.8",
         "--env",
-        "env0=5",
+        "x_cov=5",
     ];
     let run = |extra: &[&str]| ok(&[&base[..], extra].concat());
     let tf = run(&[]);
@@ -296,7 +296,7 @@ fn rollout_of_a_cnn_blob_reads_the_image_file() {
         "--x0",
         "4.5,-3,1.3,0.8",
         "--env",
-        "env0=5",
+        "x_cov=5",
         "--image",
         img.path(),
     ];

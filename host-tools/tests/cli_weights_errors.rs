@@ -156,21 +156,52 @@ fn pytorch_shape_mismatches_are_all_named_at_once() {
     );
     // Unsupported hidden size: a clear message naming what is supported.
     let f = st_file("m3.safetensors", &paper_keys(48));
-    let meta = Tmp::with(
-        "stats.json",
-        r#"{"mean": [0,0,0,0,0,0], "std": [1,1,1,1,1,1]}"#,
-    );
-    let _ = meta;
-    fails(
-        &[
+    let conv = |extra: &[&str], want: &str| {
+        let mut a = vec![
             "convert",
             "--from",
             "pytorch",
             f.path(),
             "-o",
             "/tmp/never.tfw",
-        ],
-        "no task",
+        ];
+        a.extend_from_slice(extra);
+        fails(&a, want);
+    };
+    conv(
+        &["--task", "coverage"],
+        "unsupported model shape (NH = 48, encoder CNN 4×480×480",
+    );
+    conv(&[], "no task: pass --task NAME|FILE.toml");
+    conv(
+        &["--task", "nosuch.toml"],
+        "--task: nosuch.toml: cannot read",
+    );
+    // Statistics: required with --task when the file has none; --stats supplies them.
+    let mut keys = paper_keys(32);
+    keys.retain(|k| !k.0.starts_with("stats."));
+    let f = st_file("nostats.safetensors", &keys);
+    let base = [
+        "convert",
+        "--from",
+        "pytorch",
+        f.path(),
+        "--task",
+        "coverage",
+    ];
+    fails(
+        &[&base[..], &["-o", "/tmp/never.tfw"]].concat(),
+        "no standardisation statistics",
+    );
+    let stats = Tmp::with(
+        "stats.json",
+        r#"{"mean": [5, 4.5, 1.57, 1.6, 0, 0], "std": [2.5, 5, 0.9, 1.1, 1.2, 0.15]}"#,
+    );
+    let out = Tmp::new("withstats.tfw");
+    ok(&[&base[..], &["--stats", stats.path(), "-o", out.path()]].concat());
+    assert!(
+        ok(&["inspect", out.path()])
+            .contains("state mean [5, 4.5, 1.57, 1.6] std [2.5, 5, 0.9, 1.1]")
     );
 }
 
@@ -380,7 +411,9 @@ fn bad_json_documents_and_specs() {
 #[test]
 fn bad_rollout_inputs() {
     let mlp = Tmp::with("m.tfw", mlp_blob(4));
+    let custom = Tmp::with("u.tfw", custom_mlp_blob(4));
     let cnn = Tmp::with("c.tfw", cnn_blob(5));
+    let custom_cnn = Tmp::with("uc.tfw", cnn_blob_for(5, &custom_config()));
     let r = |w: &Tmp, extra: &[&str], want: &str| {
         let mut a = vec!["rollout", "--weights", w.path(), "--x0", "4.5,-3,1.3,0.8"];
         a.extend_from_slice(extra);
@@ -388,31 +421,61 @@ fn bad_rollout_inputs() {
     };
     r(
         &mlp,
-        &["--env", "x_cov=5"],
-        "--env: unknown parameter `x_cov` (this blob's: env0)",
+        &["--env", "foo=5"],
+        "--env: unknown parameter `foo` (this blob's: x_cov)",
     );
     r(
         &mlp,
         &[],
-        "--env: the environment has 1 parameter(s) (env0), 0 given",
+        "--env: the environment has 1 parameter(s) (x_cov), 0 given",
     );
     r(
         &mlp,
-        &["--env", "env0=5", "--steps", "0"],
+        &["--env", "x_cov=5,x_cov=6"],
+        "--env: `x_cov` given twice",
+    );
+    r(
+        &mlp,
+        &["--env", "x_cov=5,7"],
+        "--env: give every value as NAME=VALUE, or none",
+    );
+    // A blob whose task is not built in: generic names, or the names of --task.
+    r(
+        &custom,
+        &["--env", "x_cov=5"],
+        "--env: unknown parameter `x_cov` (this blob's: env0)",
+    );
+    let custom_ok = [
+        "rollout",
+        "--weights",
+        custom.path(),
+        "--x0",
+        "4.5,-3,1.3,0.8",
+    ];
+    ok(&[&custom_ok[..], &["--env", "env0=5"]].concat());
+    ok(&[&custom_ok[..], &["--env", "x_cov=5", "--task", "coverage"]].concat());
+    r(
+        &custom,
+        &["--env", "x_cov=5", "--task", "nosuchtask"],
+        "--task: nosuchtask: unknown task",
+    );
+    r(
+        &mlp,
+        &["--env", "x_cov=5", "--steps", "0"],
         "--steps 0: must be between 1 and the blob's horizon 55",
     );
-    r(&mlp, &["--env", "env0=5", "--steps", "56"], "--steps 56");
+    r(&mlp, &["--env", "x_cov=5", "--steps", "56"], "--steps 56");
     r(
         &mlp,
-        &["--env", "env0=5", "--strategy", "tfstar0"],
+        &["--env", "x_cov=5", "--strategy", "tfstar0"],
         "expected open-loop, tf or tfstarN",
     );
     r(
         &mlp,
-        &["--env", "env0=5", "--disturbance", "seed=-1"],
+        &["--env", "x_cov=5", "--disturbance", "seed=-1"],
         "is not a seed",
     );
-    r(&mlp, &["--env", "env0=nan"], "expected NAME=VALUE");
+    r(&mlp, &["--env", "x_cov=nan"], "expected NAME=VALUE");
     let bad_x0 = [
         "rollout",
         "--weights",
@@ -507,7 +570,11 @@ fn bad_rollout_inputs() {
         &["--env", "5", "--image", junk.path()],
         "not a safetensors file",
     );
-    r(&cnn, &["--env", "5"], "pass --image IMG.safetensors");
+    r(
+        &custom_cnn,
+        &["--env", "5"],
+        "pass --image IMG.safetensors or --task FILE.toml",
+    );
     r(
         &mlp,
         &["--env", "5", "--image", img.path()],

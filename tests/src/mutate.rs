@@ -241,7 +241,7 @@ pub fn nasty_f32(rng: &mut Rng) -> f32 {
         f32::MAX,
         0.5,
     ];
-    if rng.next_u32() % 4 == 0 {
+    if rng.next_u32().is_multiple_of(4) {
         rng.uniform_in(-50.0, 50.0)
     } else {
         *pick(rng, &v)
@@ -293,7 +293,7 @@ fn map(rng: &mut Rng) -> SignalMap {
         },
         _ => SignalMap::Affine {
             weights: core::array::from_fn(|_| {
-                if rng.next_u32() % 3 == 0 {
+                if rng.next_u32().is_multiple_of(3) {
                     nasty_f32(rng)
                 } else {
                     0.0
@@ -359,7 +359,7 @@ pub fn mutate_structure(rng: &mut Rng, b: &mut RawBlob) {
     let c = &mut b.config;
     let nt = b.tensors.len();
     match rng.next_u32() % 26 {
-        0 | 1 | 2 => {
+        0..=2 => {
             let mut f = config_floats(c);
             let i = below(rng, f.len());
             *f[i] = nasty_f32(rng);
@@ -535,11 +535,11 @@ pub fn mutate_raw(rng: &mut Rng, blob: &[u8]) -> Vec<u8> {
     loop {
         let mut v = blob.to_vec();
         for _ in 0..1 + below(rng, 3) {
-            if rng.next_u32() % 8 == 0 && v.len() >= HEADER_LEN {
+            if rng.next_u32().is_multiple_of(8) && v.len() >= HEADER_LEN {
                 // Inflate (or shrink) the body length field without fixing the CRC.
                 let len = u32::from_le_bytes([v[32], v[33], v[34], v[35]]);
                 let d = 1 + below(rng, 1 << 20) as u32;
-                let new = if rng.next_u32() % 2 == 0 {
+                let new = if rng.next_u32().is_multiple_of(2) {
                     len.wrapping_add(d)
                 } else {
                     len.wrapping_sub(d)

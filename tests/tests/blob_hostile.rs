@@ -147,7 +147,7 @@ fn property(cases: u32, f: impl Fn(&mut tfstl::rng::Rng, &[u8]) -> Vec<u8>, raw:
 
 #[test]
 fn raw_damage_is_always_rejected() {
-    let seen = property(RAW_CASES, |rng, b| mutate::mutate_raw(rng, b), true);
+    let seen = property(RAW_CASES, mutate::mutate_raw, true);
     assert_eq!(seen.ok, 0);
     for kind in [
         "Truncated",
@@ -165,11 +165,7 @@ fn raw_damage_is_always_rejected() {
 
 #[test]
 fn repaired_body_bytes_are_typed_errors_or_models() {
-    let seen = property(
-        BODY_CASES,
-        |rng, b| mutate::mutate_body_repaired(rng, b),
-        false,
-    );
+    let seen = property(BODY_CASES, mutate::mutate_body_repaired, false);
     assert!(
         seen.errors.iter().any(|e| e == "Malformed"),
         "{:?}",
@@ -179,11 +175,7 @@ fn repaired_body_bytes_are_typed_errors_or_models() {
 
 #[test]
 fn repaired_headers_are_typed_errors_or_models() {
-    let seen = property(
-        HEADER_CASES,
-        |rng, b| mutate::mutate_header_repaired(rng, b),
-        false,
-    );
+    let seen = property(HEADER_CASES, mutate::mutate_header_repaired, false);
     for kind in [
         "ShapeMismatch",
         "UnsupportedVersion",

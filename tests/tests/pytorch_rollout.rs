@@ -13,8 +13,8 @@ use tfstl::encoder::{PaperCnn, PaperCnnScratch};
 use tfstl::nn::LstmState;
 use tfstl::rollout::{Rollout, Start, Tape};
 use tfstl::weights::{AlignedBlob, decode};
-use tfstl_tools::convert::{build, pytorch, tensors};
-use tfstl_tools::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostConfig, OwnedProvenance};
+use tfstl_tools::convert::{ConvertOptions, InputFormat, convert};
+use tfstl_tools::tfw::{HOST_CAP, HOST_NS, HOST_NT};
 
 // Tolerance table (absolute; states are O(10), controls O(1)).
 /// Any state, control or applied control against the recorded float32 value.
@@ -54,29 +54,15 @@ fn close(what: &str, got: &[f32], want: &[f32]) {
     }
 }
 
-/// The fixture converted with a coverage-task configuration and the file's `stats.*`.
+/// The fixture converted as `tfstl convert --from pytorch policy.safetensors --task coverage`.
 fn blob() -> Vec<u8> {
-    let file =
-        tensors::read_safetensors(&fixture("policy.safetensors"), &pytorch::ignored).unwrap();
-    let (ours, shape, stats) = pytorch::from_pytorch(&file, 480).unwrap();
-    let (mean, std) = stats.expect("stats.mean / stats.std");
-    let t = tfstl_tests::tiny::config();
-    let mut config = HostConfig {
-        dynamics: t.dynamics,
-        input: t.input,
-        controls: t.controls,
-        horizon: t.horizon,
-        env_dim: t.env_dim,
-        formula: tfstl::stl::Formula::from_nodes(t.formula.nodes()).unwrap(),
-        signals: postcard::from_bytes(&postcard::to_allocvec(&t.signals).unwrap()).unwrap(),
-        adapt: t.adapt,
+    let o = ConvertOptions {
+        from: Some(InputFormat::Safetensors),
+        input: fixture("policy.safetensors"),
+        task: Some("coverage".into()),
+        ..ConvertOptions::default()
     };
-    config.input.mean.copy_from_slice(&mean[..4]);
-    config.input.std.copy_from_slice(&std[..4]);
-    config.controls.mean.copy_from_slice(&mean[4..]);
-    config.controls.std.copy_from_slice(&std[4..]);
-    let prov = OwnedProvenance::default();
-    build::build_blob(&shape, &ours, &config, prov.wire()).unwrap()
+    convert(&o).unwrap().bytes
 }
 
 fn image() -> Box<[[[f32; 480]; 480]; 4]> {

@@ -212,10 +212,7 @@ fn tensors_are_checked() {
         .copied()
         .collect();
     let shapes: Vec<Vec<u32>> = (0..names.len())
-        .map(|i| {
-            let d = good_shape(&good, names[i]);
-            d
-        })
+        .map(|i| good_shape(&good, names[i]))
         .collect();
     let tensors = |skip: Option<usize>, f: &dyn Fn(usize, &mut Vec<f32>, &mut Vec<u32>)| {
         let mut owned: Vec<(String, Vec<u32>, Vec<f32>)> = vec![];

@@ -2,7 +2,9 @@
 //! (parameter vector or image), and the disturbance sequence.
 
 use super::Disturbance;
+use crate::convert::task::built_in_task_of;
 use crate::signal_csv::SignalTable;
+use crate::task::Task;
 use crate::tfw::{EncoderShape, TfwFile, WeightsError};
 use safetensors::{Dtype, SafeTensors};
 use std::path::Path;
@@ -47,11 +49,36 @@ pub struct EnvInfo {
     pub render: Option<Box<dyn Fn(&[f32], usize) -> Result<(usize, Vec<u8>), String>>>,
 }
 
-/// Names and renderer for the blob's environment.
-pub fn env_info(f: &TfwFile, _task: Option<&str>) -> Result<EnvInfo, WeightsError> {
-    Ok(EnvInfo {
-        names: (0..f.config.env_dim).map(|i| format!("env{i}")).collect(),
-        render: None,
+/// Names and renderer for the blob's environment: from `--task`, else from the built-in task
+/// whose plant, spec and signals the blob carries, else generic names `env0`, `env1`, ….
+pub fn env_info(f: &TfwFile, task: Option<&str>) -> Result<EnvInfo, WeightsError> {
+    let task = match task {
+        Some(arg) => {
+            let t = Task::load(arg).map_err(|e| WeightsError(format!("--task: {e}")))?;
+            if t.env_names().len() != f.config.env_dim as usize {
+                return Err(WeightsError(format!(
+                    "--task {arg}: the task has {} environment parameters, the blob {}",
+                    t.env_names().len(),
+                    f.config.env_dim
+                )));
+            }
+            Some(t)
+        }
+        None => built_in_task_of(&f.config),
+    };
+    Ok(match task {
+        Some(t) => EnvInfo {
+            names: t.env_names().to_vec(),
+            render: Some(Box::new(move |env: &[f32], side: usize| {
+                let e = t.env(env).map_err(|e| e.to_string())?;
+                let img = t.render(&e, side).map_err(|e| e.to_string())?;
+                Ok((img.channels, img.data))
+            })),
+        },
+        None => EnvInfo {
+            names: (0..f.config.env_dim).map(|i| format!("env{i}")).collect(),
+            render: None,
+        },
     })
 }
 

@@ -40,10 +40,8 @@ pub fn parse_disturbance(s: &str) -> Result<Disturbance, String> {
             .map(Disturbance::Seed)
             .map_err(|_| format!("`{n}` is not a seed (a non-negative integer)"));
     }
-    if let Some(p) = s.strip_prefix("file=") {
-        if !p.is_empty() {
-            return Ok(Disturbance::File(PathBuf::from(p)));
-        }
+    if let Some(p) = s.strip_prefix("file=").filter(|p| !p.is_empty()) {
+        return Ok(Disturbance::File(PathBuf::from(p)));
     }
     Err(format!("expected zero, seed=N or file=PATH, found `{s}`"))
 }

@@ -181,7 +181,7 @@ impl TfwFile {
         for t in &body.tensors {
             // The runtime views f32 data in place: 4-byte alignment within the blob.
             let at = t.data.as_ptr() as usize - bytes.as_ptr() as usize;
-            if at % 4 != 0 || t.data.len() % 4 != 0 {
+            if !at.is_multiple_of(4) || !t.data.len().is_multiple_of(4) {
                 return Err(format!(
                     "blob tensor `{}` is misaligned or malformed",
                     t.name

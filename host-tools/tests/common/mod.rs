@@ -6,15 +6,13 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use tfstl::adapt::AdaptConfig;
-use tfstl::dynamics::Bicycle;
 use tfstl::encoder::{CnnParams, InitStateParams, MlpEncoderParams};
 use tfstl::model::ModelParams;
 use tfstl::nn::{DenseParams, LstmParams, ParamSet};
 use tfstl::policy::Standardise;
 use tfstl::rng::Rng;
-use tfstl::stl::{EnvTerm, MapField, SignalMap, SignalSet, SignalTemplate};
 use tfstl::weights::{EncoderLayout, Provenance, encode};
-use tfstl_tools::spec::{SignalNames, parse_host};
+use tfstl_tools::task::Task;
 use tfstl_tools::tfw::HostConfig;
 
 pub fn tfstl(args: &[&str]) -> Output {
@@ -90,37 +88,11 @@ pub fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// The coverage task's configuration (DESIGN §6) with the given standardisation.
+/// The built-in coverage task's configuration with the fixture's standardisation.
 pub fn coverage_config() -> HostConfig {
-    let circle = |cx: f32, cy: f32, r: f32| SignalMap::Circle {
-        x: 0,
-        y: 1,
-        centre: [cx, cy],
-        radius: r,
-    };
-    let mut s = SignalSet::new();
-    s.push("d_cov", circle(0.0, 3.5, 2.0)).unwrap();
-    s.push("V", SignalMap::Component { index: 3 }).unwrap();
-    s.push("d_goal", circle(5.0, 13.0, 1.0)).unwrap();
-    s.push("d_obs", circle(2.5, 9.0, 1.5)).unwrap();
-    let mut t = SignalTemplate::fixed(s);
-    for (signal, coeff) in [(0, 1.0), (3, 0.5)] {
-        t.push_term(EnvTerm {
-            signal,
-            field: MapField::CentreX,
-            env: 0,
-            coeff,
-        })
-        .unwrap();
-    }
-    let mut names = SignalNames::fixed(["d_cov", "V", "d_goal", "d_obs"]);
-    let formula = parse_host(
-        "((F G[0,8] (d_cov < 0 & V < 2)) U (F G (d_goal < 0 & V < 0.5))) & G !(d_obs < 0)",
-        &mut names,
-    )
-    .unwrap();
+    let t = tfstl_tools::convert::task::task_part(&Task::coverage()).unwrap();
     HostConfig {
-        dynamics: Bicycle::PAPER,
+        dynamics: t.dynamics,
         input: Standardise {
             mean: [5.0, 4.5, 1.5707964, 1.6],
             std: [2.5, 5.0, 0.9, 1.1],
@@ -129,12 +101,27 @@ pub fn coverage_config() -> HostConfig {
             mean: [0.0, 0.0],
             std: [1.2, 0.15],
         },
-        horizon: 55,
-        env_dim: 1,
-        formula,
-        signals: t,
+        horizon: t.horizon,
+        env_dim: t.env_names.len() as u16,
+        formula: t.formula,
+        signals: t.signals,
         adapt: AdaptConfig::default(),
     }
+}
+
+/// The coverage configuration with the obstacle's threshold changed: a task no build knows.
+pub fn custom_config() -> HostConfig {
+    let mut c = coverage_config();
+    let mut nodes = c.formula.nodes().to_vec();
+    for n in &mut nodes {
+        if let tfstl::stl::Node::Pred { c: th, .. } = n
+            && *th == 2.0
+        {
+            *th = 1.5;
+        }
+    }
+    c.formula = tfstl::stl::Formula::from_nodes(&nodes).unwrap();
+    c
 }
 
 pub fn provenance() -> Provenance<'static> {
@@ -160,6 +147,7 @@ fn blob<EP: EncoderLayout, const NH: usize, const NE: usize>(
     encoder: EP,
     image: u16,
     seed: u64,
+    config: &HostConfig,
 ) -> Vec<u8> {
     let mut p = Box::new(ModelParams::<EP, NH, NE> {
         encoder,
@@ -168,16 +156,36 @@ fn blob<EP: EncoderLayout, const NH: usize, const NE: usize>(
         head: DenseParams::zeros(),
     });
     fill(&mut *p, seed);
-    encode(&*p, &coverage_config(), &provenance(), image).unwrap()
+    encode(&*p, config, &provenance(), image).unwrap()
 }
 
-/// An MLP-encoder blob (1 parameter → code 16, NH 32).
+/// An MLP-encoder blob for the coverage task (1 parameter → code 16, NH 32).
 pub fn mlp_blob(seed: u64) -> Vec<u8> {
-    blob::<_, 32, 16>(MlpEncoderParams::<1, 16>::zeros(), 0, seed)
+    blob::<_, 32, 16>(
+        MlpEncoderParams::<1, 16>::zeros(),
+        0,
+        seed,
+        &coverage_config(),
+    )
+}
+
+/// An MLP-encoder blob for [`custom_config`].
+pub fn custom_mlp_blob(seed: u64) -> Vec<u8> {
+    blob::<_, 32, 16>(
+        MlpEncoderParams::<1, 16>::zeros(),
+        0,
+        seed,
+        &custom_config(),
+    )
+}
+
+/// A CNN blob for the coverage task on 64-pixel images (code 4, NH 32).
+pub fn cnn_blob(seed: u64) -> Vec<u8> {
+    cnn_blob_for(seed, &coverage_config())
 }
 
 /// A CNN blob on 64-pixel images (code 4, NH 32), BatchNorm variances positive.
-pub fn cnn_blob(seed: u64) -> Vec<u8> {
+pub fn cnn_blob_for(seed: u64, config: &HostConfig) -> Vec<u8> {
     let mut p = Box::new(ModelParams::<CnnParams<4, 4, 8>, 32, 4> {
         encoder: CnnParams::zeros(),
         init: InitStateParams::zeros(),
@@ -188,5 +196,5 @@ pub fn cnn_blob(seed: u64) -> Vec<u8> {
     for v in &mut p.encoder.bn_var {
         *v = v.abs() + 0.1;
     }
-    encode(&*p, &coverage_config(), &provenance(), 64).unwrap()
+    encode(&*p, config, &provenance(), 64).unwrap()
 }
