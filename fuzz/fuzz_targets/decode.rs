@@ -42,7 +42,9 @@ fuzz_target!(|data: &[u8]| {
         let env = vec![5.0; m.config.env_dim as usize];
         let x = [4.5, -3.0, 1.3, 0.8];
         let mut scratch = MlpEncoderTape::zeros();
-        if m.reset(&ctl, &mut st, &env, &[0.5], &x, 1, &mut scratch).is_ok() {
+        if m.reset(&ctl, &mut st, &env, &[0.5], &x, 1, &mut scratch)
+            .is_ok()
+        {
             let _ = ctl.step(&mut st, &x);
         }
     }

@@ -33,7 +33,7 @@ pub struct ConvertArgs {
     /// The task: a built-in name (coverage) or a task TOML file.
     #[arg(long, value_name = "NAME|FILE")]
     task: Option<String>,
-    /// Standardisation statistics: JSON {"mean": [6], "std": [6]} over [x, y, psi, V, a, delta].
+    /// Standardisation statistics: JSON `{"mean": [6 numbers], "std": [6 numbers]}` over `x, y, psi, V, a, delta`.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
     /// CNN image side in pixels (default: the input's, else 480).
@@ -157,7 +157,7 @@ pub struct RolloutArgs {
     /// Environment parameters, NAME=VALUE (repeat, or separate with commas).
     #[arg(long, value_name = "NAME=VALUE", value_parser = rollout_cmd::parse_env_arg, allow_hyphen_values = true)]
     env: Vec<Vec<EnvArg>>,
-    /// The CNN's input image: safetensors with a tensor `image` [channels, H, W], uint8 or float32.
+    /// The CNN's input image: safetensors with a tensor `image` of shape `[channels, H, W]`, uint8 or float32.
     #[arg(long, value_name = "IMG.safetensors")]
     image: Option<PathBuf>,
     /// Task for environment names and images when the blob's task is not built in.

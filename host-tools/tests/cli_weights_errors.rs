@@ -177,6 +177,24 @@ fn pytorch_shape_mismatches_are_all_named_at_once() {
         &["--task", "nosuch.toml"],
         "--task: nosuch.toml: cannot read",
     );
+    // A task file whose spec does not parse.
+    let toml = tfstl_tools::task::COVERAGE_TOML.replace("G !obs\"", "G !obs &\"");
+    assert_ne!(toml, tfstl_tools::task::COVERAGE_TOML);
+    let task = Tmp::with("bad-spec.toml", toml);
+    let f32s = st_file("m4.safetensors", &paper_keys(32));
+    fails(
+        &[
+            "convert",
+            "--from",
+            "pytorch",
+            f32s.path(),
+            "--task",
+            task.path(),
+            "-o",
+            "/tmp/never.tfw",
+        ],
+        "bad-spec.toml",
+    );
     // Statistics: required with --task when the file has none; --stats supplies them.
     let mut keys = paper_keys(32);
     keys.retain(|k| !k.0.starts_with("stats."));

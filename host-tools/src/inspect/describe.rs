@@ -1,6 +1,8 @@
 //! Signal maps and template terms in words.
 
-use tfstl::stl::{EnvTerm, MapField, SignalMap};
+use tfstl::adapt::AdaptConfig;
+use tfstl::optim::Optimizer;
+use tfstl::stl::{EnvTerm, MapField, Mode, SignalMap};
 
 const STATE: [&str; 4] = ["x", "y", "psi", "V"];
 
@@ -66,4 +68,38 @@ pub fn describe_term(t: &EnvTerm, names: &[String]) -> String {
         .get(t.signal as usize)
         .map_or_else(|| format!("s{}", t.signal), Clone::clone);
     format!("{s}.{} += {} · env[{}]", field(t.field), t.coeff, t.env)
+}
+
+/// Adaptation defaults, e.g. `4 samples, up to 3 steps, Adam lr 0.001 …, exact robustness`.
+pub fn describe_adapt(a: &AdaptConfig) -> String {
+    let opt = match a.optimizer {
+        Optimizer::Adam(o) => format!(
+            "Adam lr {} β1 {} β2 {} ε {:e} weight decay {}{}",
+            o.lr,
+            o.beta1,
+            o.beta2,
+            o.eps,
+            o.weight_decay,
+            if o.decoupled_weight_decay {
+                " (decoupled)"
+            } else {
+                ""
+            }
+        ),
+        Optimizer::Sgd(o) => format!(
+            "SGD lr {} momentum {} weight decay {}{}",
+            o.lr,
+            o.momentum,
+            o.weight_decay,
+            if o.nesterov { " (Nesterov)" } else { "" }
+        ),
+    };
+    let mode = match a.mode {
+        Mode::Exact => "exact robustness".to_owned(),
+        Mode::Smooth { beta } => format!("smooth robustness β = {beta}"),
+    };
+    format!(
+        "{} samples, up to {} steps, {opt}, {mode}",
+        a.samples, a.max_steps
+    )
 }

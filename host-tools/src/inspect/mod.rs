@@ -254,7 +254,7 @@ fn floats(v: &[f32]) -> String {
 /// Writes the report as text.
 pub fn write_text(r: &Report, out: &mut dyn Write) -> std::io::Result<()> {
     let ok = |c: &Crc| if c.ok { "ok" } else { "MISMATCH" };
-    writeln!(out, "file          {} ({})", r.file, kib(r.bytes))?;
+    writeln!(out, "file          {}, {}", r.file, kib(r.bytes))?;
     writeln!(
         out,
         "format        version {}, header 48 bytes, body {} bytes",
@@ -327,7 +327,7 @@ pub fn write_text(r: &Report, out: &mut dyn Write) -> std::io::Result<()> {
         floats(&r.control_mean),
         floats(&r.control_std)
     )?;
-    writeln!(out, "adaptation    {:?}", r.adapt)?;
+    writeln!(out, "adaptation    {}", describe::describe_adapt(&r.adapt))?;
     let parts: Vec<String> = r
         .parameters
         .iter()
@@ -346,7 +346,7 @@ pub fn write_text(r: &Report, out: &mut dyn Write) -> std::io::Result<()> {
     writeln!(out, "              note: {}", p.note)?;
     writeln!(
         out,
-        "flash         {} blob, {}",
+        "flash         blob {}, {}",
         kib(r.flash.blob),
         r.flash.note
     )?;
@@ -359,13 +359,9 @@ pub fn write_text(r: &Report, out: &mut dyn Write) -> std::io::Result<()> {
         r.formula_nodes,
         r.signals.len()
     )?;
-    writeln!(
-        out,
-        "  controller state   {} (rollout tape {}, robustness buffers {})",
-        kib(m.controller_state),
-        kib(m.tape),
-        kib(m.robustness_buffers)
-    )?;
+    writeln!(out, "  controller state   {}", kib(m.controller_state))?;
+    writeln!(out, "    of which tape    {}", kib(m.tape))?;
+    writeln!(out, "    robustness bufs  {}", kib(m.robustness_buffers))?;
     writeln!(out, "  model config       {}", kib(m.model_config))?;
     writeln!(
         out,
