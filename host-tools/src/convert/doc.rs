@@ -224,3 +224,22 @@ impl Doc {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(20_000))]
+        /// JSON numbers written by serde_json read back as the same f32 bits (the JSON
+        /// layout's exactness rests on it).
+        #[test]
+        fn f32_json_round_trip_is_exact(bits in any::<u32>()) {
+            let v = f32::from_bits(bits);
+            prop_assume!(v.is_finite());
+            let text = serde_json::to_string(&v).unwrap();
+            let back: f32 = serde_json::from_str(&text).unwrap();
+            prop_assert_eq!(back.to_bits(), v.to_bits(), "{}", text);
+        }
+    }
+}
