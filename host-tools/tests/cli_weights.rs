@@ -120,7 +120,7 @@ fn inspect_shows_shapes_crcs_spec_parameters_and_memory() {
     assert!(text.contains("NH 32, horizon T 55, code NE 16"), "{text}");
     assert!(
         text.contains(
-            "spec          F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !d_obs < 0"
+            "spec          F G[0,8] (d_cov < 0 & V < 2) U F G (d_goal < 0 & V < 0.5) & G !(d_obs < 0)"
         ),
         "{text}"
     );
