@@ -3,6 +3,8 @@
 //! Every command's logic lives in a module here; `main.rs` only parses arguments, calls into the
 //! library and turns errors into one line on stderr with exit status 2.
 
+pub mod coverage;
+pub mod init;
 pub mod signal_csv;
 pub mod spec;
 pub mod spec_cmd;

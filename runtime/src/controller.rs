@@ -90,6 +90,17 @@ pub fn brake_straight<const NU: usize>(lo: &[f32; NU], hi: &[f32; NU]) -> [f32; 
     })
 }
 
+/// The disturbance-sample generator of a [`ControllerState`], seeded by `reset`.
+///
+/// An explicit tag with `Unseeded = 0` rather than `Option<Rng>`: the `None` of that option is
+/// a non-zero niche value, so `ControllerState::new()` would have one non-zero byte and a
+/// `static` state would move from `.bss` to `.data` — flash as large as the whole state.
+#[repr(u8)]
+enum RngSlot {
+    Unseeded = 0,
+    Seeded(Rng) = 1,
+}
+
 /// Mutable controller state, caller-owned (`static`-friendly): `T` steps per episode,
 /// `N = T + 1` states, up to `M` disturbance samples, `NS` signals, formulas of `CAP` nodes.
 pub struct ControllerState<
@@ -111,7 +122,7 @@ pub struct ControllerState<
     head: HeadState<NH, NU>,
     w: [[[f32; NU]; T]; M],
     plan: [[f32; NU]; T],
-    rng: Option<Rng>,
+    rng: RngSlot,
     buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
 }
 
@@ -141,7 +152,7 @@ impl<
             head: HeadState::new(),
             w: [[[0.0; NU]; T]; M],
             plan: [[0.0; NU]; T],
-            rng: None,
+            rng: RngSlot::Unseeded,
             buf: AdaptBuffers::new(),
         }
     }
@@ -233,7 +244,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         st.lstm = *init;
         st.signals.clone_from(signals);
         st.head.reset(self.policy.head);
-        st.rng = Some(Rng::new(seed));
+        st.rng = RngSlot::Seeded(Rng::new(seed));
         st.t = 0;
         st.ready = true;
     }
@@ -298,7 +309,12 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
                 }
                 let steps = T - t;
                 let std = self.dynamics.disturbance_std();
-                let rng = st.rng.get_or_insert_with(|| Rng::new(0));
+                if let RngSlot::Unseeded = st.rng {
+                    st.rng = RngSlot::Seeded(Rng::new(0));
+                }
+                let RngSlot::Seeded(rng) = &mut st.rng else {
+                    return Err(StepError::NotReset);
+                };
                 for w in st.w[..m].iter_mut() {
                     for wk in w[..steps].iter_mut() {
                         for i in 0..NU {

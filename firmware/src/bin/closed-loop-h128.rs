@@ -1,0 +1,28 @@
+//! Closed-loop coverage episodes with the NH = 128 model (see `tfstl_firmware::closed_loop`).
+#![no_std]
+#![no_main]
+
+use cortex_m_rt::entry;
+use static_cell::{ConstStaticCell, StaticCell};
+use tfstl_episodes::fixed::h128::{EPISODES, NE, NH};
+use tfstl_episodes::fixed::{FwModel, FwScratch, FwState, FwWork};
+use tfstl_firmware::closed_loop::{Variant, run};
+use tfstl_firmware::{Aligned, expected};
+
+static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/h128.tfw")));
+static MODEL: StaticCell<FwModel<'static, NH, NE>> = StaticCell::new();
+// `new()` is all zero bytes: the state lands in .bss, costing no flash.
+static STATE: ConstStaticCell<FwState<NH>> = ConstStaticCell::new(FwState::new());
+static WORK: ConstStaticCell<FwWork> = ConstStaticCell::new(FwWork::new());
+static SCRATCH: ConstStaticCell<FwScratch<NE>> = ConstStaticCell::new(FwScratch::zeros());
+
+#[entry]
+fn main() -> ! {
+    let v = Variant {
+        name: "h128",
+        blob: &BLOB.0,
+        episodes: EPISODES,
+        expected: expected::H128,
+    };
+    run(&v, &MODEL, STATE.take(), WORK.take(), SCRATCH.take())
+}

@@ -1,0 +1,62 @@
+//! A minimal on-target test harness: named checks print `test NAME ... ok|FAILED`, [`Suite::
+//! finish`] prints `N passed, N failed` and exits QEMU with status 1 if anything failed, so
+//! `cargo test` (through the QEMU runner) fails.
+
+use cortex_m_semihosting::hprintln;
+
+/// A running suite.
+pub struct Suite {
+    name: &'static str,
+    passed: u32,
+    failed: u32,
+}
+
+impl Suite {
+    /// Starts suite `name` (paints the stack, so [`Suite::finish`] can report its peak).
+    pub fn new(name: &'static str) -> Self {
+        crate::stack::paint();
+        hprintln!("suite {} (thumbv7em-none-eabihf under QEMU)", name);
+        Suite {
+            name,
+            passed: 0,
+            failed: 0,
+        }
+    }
+
+    /// Records check `name`.
+    pub fn check(&mut self, name: &str, ok: bool) {
+        if ok {
+            self.passed += 1;
+            hprintln!("test {}::{} ... ok", self.name, name);
+        } else {
+            self.failed += 1;
+            hprintln!("test {}::{} ... FAILED", self.name, name);
+        }
+    }
+
+    /// Checks `|got − want| ≤ tol` (both finite), printing the values on failure.
+    pub fn close(&mut self, name: &str, got: f32, want: f32, tol: f32) {
+        let ok = got.is_finite() && want.is_finite() && (got - want).abs() <= tol;
+        if !ok {
+            hprintln!(
+                "  {}: got {:#010x} want {:#010x} (|diff| > tol {:#010x})",
+                name,
+                got.to_bits(),
+                want.to_bits(),
+                tol.to_bits()
+            );
+        }
+        self.check(name, ok);
+    }
+
+    /// Prints the totals and exits (status 0 only when nothing failed).
+    pub fn finish(self) -> ! {
+        hprintln!(
+            "stack peak={} size={}",
+            crate::stack::peak(),
+            crate::stack::size()
+        );
+        hprintln!("{} passed, {} failed", self.passed, self.failed);
+        crate::board::exit(self.failed == 0 && self.passed > 0)
+    }
+}
