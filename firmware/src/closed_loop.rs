@@ -13,7 +13,7 @@
 //! episode 0 strategy=tf m=1 steps=55 x_cov_milli=2500
 //! step 0 t=0 instr=… adapt=0
 //! result 0 hash=0x… rho=0x… rho_milli=… max_adapt=… expected_hash=0x… ok
-//! stack peak=… size=…
+//! stack peak=… boot=… loop=… size=…
 //! summary episodes=7 failed=0 ok
 //! ```
 
@@ -21,9 +21,11 @@ use crate::Expected;
 use crate::board::{Clock, FpuState};
 use cortex_m_semihosting::hprintln;
 use static_cell::StaticCell;
+use tfstl::controller::StepError;
 use tfstl::encoder::MlpEncoder;
+use tfstl::model::ResetError;
 use tfstl_episodes::fixed::{CAP, FwModel, FwScratch, FwState, FwWork, NP, NS, NT};
-use tfstl_episodes::{Episode, Probe, StepInfo, StrategyName, run_episode};
+use tfstl_episodes::{Episode, EpisodeError, Probe, StepInfo, StrategyName, run_episode};
 
 /// One firmware variant: its name, blob, episodes and the host's results for them.
 pub struct Variant {
@@ -53,6 +55,33 @@ impl Probe for StepCounter<'_> {
         let instr = Clock::instructions(self.start, end);
         let adapt = info.report.adapt.map_or(0, |a| a.steps);
         hprintln!("step t={} instr={} adapt={}", info.t, instr, adapt);
+    }
+}
+
+/// An episode error without its float fields: `StateError`'s `Display` prints values, which
+/// would link the float formatter (~19 KB of flash) for an error message.
+struct EpisodeErrorLine<'e>(&'e EpisodeError);
+
+impl core::fmt::Display for EpisodeErrorLine<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        // Every arm spelled out: delegating to a `Display` that can reach `StateError` would
+        // link the float formatter even if that arm never runs.
+        const BAD_STATE: &str = "bad state (not finite or out of range)";
+        match self.0 {
+            EpisodeError::Reset(ResetError::State(_)) => write!(f, "reset: {BAD_STATE}"),
+            EpisodeError::Reset(ResetError::Environment(e)) => write!(f, "reset: {e}"),
+            EpisodeError::Reset(_) => f.write_str("reset failed"),
+            EpisodeError::Step { t, error } => match error {
+                StepError::State(_) => write!(f, "step {t}: {BAD_STATE}"),
+                StepError::Adapt(e) => write!(f, "step {t}: adaptation: {e}"),
+                StepError::NonFiniteControl => write!(f, "step {t}: non-finite control"),
+                _ => write!(f, "step {t}: controller not ready"),
+            },
+            EpisodeError::TooManySteps => f.write_str("episode longer than the buffers"),
+            EpisodeError::Signals(e) => write!(f, "signals: {e}"),
+            EpisodeError::Robustness(e) => write!(f, "robustness: {e}"),
+            _ => f.write_str("episode failed"),
+        }
     }
 }
 
@@ -110,6 +139,9 @@ pub fn run<const NH: usize, const NE: usize>(
             crate::board::exit(false)
         }
     };
+    // Stack of start-up and decoding, then paint again for the control loop alone.
+    let boot_stack = crate::stack::peak();
+    crate::stack::paint();
     if v.expected.len() != v.episodes.len() {
         hprintln!("error expected results for {} episodes", v.expected.len());
         ok = false;
@@ -149,15 +181,18 @@ pub fn run<const NH: usize, const NE: usize>(
                 }
             }
             Err(e) => {
-                hprintln!("result {} FAILED {}", i, e);
+                hprintln!("result {} FAILED {}", i, EpisodeErrorLine(&e));
                 failed += 1;
             }
         }
     }
     ok &= failed == 0;
+    let loop_stack = crate::stack::peak();
     hprintln!(
-        "stack peak={} size={}",
-        crate::stack::peak(),
+        "stack peak={} boot={} loop={} size={}",
+        boot_stack.max(loop_stack),
+        boot_stack,
+        loop_stack,
         crate::stack::size()
     );
     hprintln!(

@@ -27,6 +27,19 @@ pub struct Expected {
     pub max_adapt: u8,
 }
 
+/// The embedded blobs (copied by the build script from the paths in
+/// `tfstl_episodes::fixed`; the linker drops the one a binary does not use).
+pub mod blobs {
+    use super::Aligned;
+
+    /// The NH = 32 blob.
+    pub static H32: &Aligned<[u8]> =
+        &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/h32.tfw")));
+    /// The NH = 128 blob.
+    pub static H128: &Aligned<[u8]> =
+        &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/h128.tfw")));
+}
+
 /// Host results of the fixed episodes and the blob bytes, written by `build.rs`.
 pub mod expected {
     include!(concat!(env!("OUT_DIR"), "/expected.rs"));

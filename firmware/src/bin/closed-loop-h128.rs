@@ -7,9 +7,8 @@ use static_cell::{ConstStaticCell, StaticCell};
 use tfstl_episodes::fixed::h128::{EPISODES, NE, NH};
 use tfstl_episodes::fixed::{FwModel, FwScratch, FwState, FwWork};
 use tfstl_firmware::closed_loop::{Variant, run};
-use tfstl_firmware::{Aligned, expected};
+use tfstl_firmware::{blobs, expected};
 
-static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/h128.tfw")));
 static MODEL: StaticCell<FwModel<'static, NH, NE>> = StaticCell::new();
 // `new()` is all zero bytes: the state lands in .bss, costing no flash.
 static STATE: ConstStaticCell<FwState<NH>> = ConstStaticCell::new(FwState::new());
@@ -20,7 +19,7 @@ static SCRATCH: ConstStaticCell<FwScratch<NE>> = ConstStaticCell::new(FwScratch:
 fn main() -> ! {
     let v = Variant {
         name: "h128",
-        blob: &BLOB.0,
+        blob: &blobs::H128.0,
         episodes: EPISODES,
         expected: expected::H128,
     };
