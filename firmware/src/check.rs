@@ -49,6 +49,38 @@ impl Suite {
         self.check(name, ok);
     }
 
+    /// Checks `analytic[i]` against the central difference `(f(i, +h) − f(i, −h)) / 2h` for
+    /// every `i`, where `f(i, δ)` is the loss with input `i` moved by `δ`; passes when every
+    /// `|a − fd| ≤ abs + rel · max(|a|, |fd|)`.
+    pub fn grad(
+        &mut self,
+        name: &str,
+        analytic: &[f32],
+        h: f32,
+        (abs, rel): (f32, f32),
+        mut f: impl FnMut(usize, f32) -> f32,
+    ) {
+        let mut worst = 0usize;
+        let mut worst_excess = f32::NEG_INFINITY;
+        let mut ok = !analytic.is_empty();
+        for (i, &a) in analytic.iter().enumerate() {
+            let fd = (f(i, h) - f(i, -h)) / (2.0 * h);
+            let tol = abs + rel * a.abs().max(fd.abs());
+            let excess = (a - fd).abs() - tol;
+            if !(excess <= 0.0) {
+                ok = false;
+            }
+            if !(excess <= worst_excess) {
+                worst_excess = excess;
+                worst = i;
+            }
+        }
+        if !ok {
+            hprintln!("  {}: worst element {} of {}", name, worst, analytic.len());
+        }
+        self.check(name, ok);
+    }
+
     /// Prints the totals and exits (status 0 only when nothing failed).
     pub fn finish(self) -> ! {
         hprintln!(

@@ -1,11 +1,146 @@
-//! placeholder
+//! On-target: dense and LSTM reverse mode against central differences of the forward pass,
+//! computed on the M4F itself.
 #![no_std]
 #![no_main]
+
 use cortex_m_rt::entry;
+use tfstl::nn::{DenseParams, Gates, LstmParams, LstmState, ParamSet};
+use tfstl::rng::Rng;
 use tfstl_firmware::check::Suite;
+
+// Tolerance table: f32 central differences (step H) of f32 forwards.
+const H: f32 = 1e-2;
+const TOL: (f32, f32) = (2e-3, 1e-2);
+
+const NI: usize = 3;
+const NH: usize = 5;
+const NO: usize = 4;
+
+fn fill(rng: &mut Rng, v: &mut [f32], scale: f32) {
+    for x in v {
+        *x = rng.uniform_in(-scale, scale);
+    }
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn dense(s: &mut Suite, rng: &mut Rng) {
+    let mut p = DenseParams::<NI, NO>::zeros();
+    for i in 0..DenseParams::<NI, NO>::TENSORS {
+        fill(rng, p.tensor_mut(i), 0.8);
+    }
+    let mut x = [0.0; NI];
+    fill(rng, &mut x, 1.0);
+    let mut r = [0.0; NO];
+    fill(rng, &mut r, 1.0);
+    let loss = |p: &DenseParams<NI, NO>, x: &[f32; NI]| {
+        let mut y = [0.0; NO];
+        p.view().forward(x, &mut y);
+        dot(&r, &y)
+    };
+    let mut dx = [0.0; NI];
+    let mut g = DenseParams::<NI, NO>::zeros();
+    p.view().vjp(&x, &r, Some(&mut dx), Some(&mut g));
+    s.grad("dense_dx", &dx, H, TOL, |i, d| {
+        let mut xx = x;
+        xx[i] += d;
+        loss(&p, &xx)
+    });
+    for t in 0..DenseParams::<NI, NO>::TENSORS {
+        s.grad(["dense_dw", "dense_db"][t], g.tensor(t), H, TOL, |i, d| {
+            let mut pp = p.clone();
+            pp.tensor_mut(t)[i] += d;
+            loss(&pp, &x)
+        });
+    }
+}
+
+fn lstm(s: &mut Suite, rng: &mut Rng) {
+    let mut p = LstmParams::<NI, NH>::zeros();
+    for i in 0..LstmParams::<NI, NH>::TENSORS {
+        fill(rng, p.tensor_mut(i), 0.6);
+    }
+    let mut x = [0.0; NI];
+    fill(rng, &mut x, 1.0);
+    let mut s0 = LstmState::<NH>::zeros();
+    fill(rng, &mut s0.h, 0.9);
+    fill(rng, &mut s0.c, 1.5);
+    let mut rh = [0.0; NH];
+    let mut rc = [0.0; NH];
+    fill(rng, &mut rh, 1.0);
+    fill(rng, &mut rc, 1.0);
+    let loss = |p: &LstmParams<NI, NH>, x: &[f32; NI], s0: &LstmState<NH>| {
+        let mut out = LstmState::zeros();
+        let mut g: Gates<NH> = [[0.0; NH]; 4];
+        p.view().step(x, s0, &mut out, &mut g);
+        dot(&rh, &out.h) + dot(&rc, &out.c)
+    };
+    let mut out = LstmState::zeros();
+    let mut gates: Gates<NH> = [[0.0; NH]; 4];
+    p.view().step(&x, &s0, &mut out, &mut gates);
+    // step_in_place gives the same bits.
+    let mut inplace = s0;
+    let mut g2: Gates<NH> = [[0.0; NH]; 4];
+    p.view().step_in_place(&x, &mut inplace, &mut g2);
+    s.check(
+        "lstm_step_in_place_same_bits",
+        inplace
+            .h
+            .iter()
+            .zip(&out.h)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+            && inplace
+                .c
+                .iter()
+                .zip(&out.c)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+    );
+    let mut d = LstmState { h: rh, c: rc };
+    let mut dx = [0.0; NI];
+    let mut g = LstmParams::<NI, NH>::zeros();
+    let mut dz: Gates<NH> = [[0.0; NH]; 4];
+    p.view().vjp(
+        &x,
+        &s0,
+        &gates,
+        &out.c,
+        &mut d,
+        Some(&mut dx),
+        Some(&mut g),
+        &mut dz,
+    );
+    s.grad("lstm_dx", &dx, H, TOL, |i, dd| {
+        let mut xx = x;
+        xx[i] += dd;
+        loss(&p, &xx, &s0)
+    });
+    s.grad("lstm_dh", &d.h, H, TOL, |i, dd| {
+        let mut ss = s0;
+        ss.h[i] += dd;
+        loss(&p, &x, &ss)
+    });
+    s.grad("lstm_dc", &d.c, H, TOL, |i, dd| {
+        let mut ss = s0;
+        ss.c[i] += dd;
+        loss(&p, &x, &ss)
+    });
+    for t in 0..LstmParams::<NI, NH>::TENSORS {
+        let name = ["lstm_dw_ih", "lstm_dw_hh", "lstm_db_ih", "lstm_db_hh"][t];
+        s.grad(name, g.tensor(t), H, TOL, |i, dd| {
+            let mut pp = p.clone();
+            pp.tensor_mut(t)[i] += dd;
+            loss(&pp, &x, &s0)
+        });
+    }
+}
+
 #[entry]
 fn main() -> ! {
-    let mut s = Suite::new("rng");
-    s.check("x", true);
+    let mut s = Suite::new("nn");
+    let mut rng = Rng::new(2024);
+    dense(&mut s, &mut rng);
+    lstm(&mut s, &mut rng);
     s.finish()
 }
