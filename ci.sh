@@ -30,4 +30,33 @@ cargo build -p tfstl --target thumbv7em-none-eabihf --release --locked
 step "cargo doc (warnings denied)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 
+step "firmware: QEMU (qemu-system-arm) for the emulated Cortex-M4F"
+if ! command -v qemu-system-arm >/dev/null 2>&1; then
+  export DEBIAN_FRONTEND=noninteractive
+  timeout 600 apt-get update -qq
+  timeout 900 apt-get install -y -qq --no-install-recommends qemu-system-arm
+fi
+qemu-system-arm --version | head -n 1
+
+step "firmware: cargo fmt --check, clippy (thumbv7em-none-eabihf)"
+(cd firmware && cargo fmt --all --check)
+(cd firmware && timeout 1800 cargo clippy --workspace --all-targets --release --locked -- -D warnings)
+
+step "firmware: on-target tests under QEMU (cargo test)"
+(cd firmware && timeout 1800 cargo test --locked)
+
+# Each run builds the firmware with the blob, runs its fixed episodes under QEMU (the firmware
+# checks its trajectory hashes against the host's, computed by its build script), compares them
+# again with tfstl-tools' host simulation, reads flash/RAM from the ELF and compares the
+# footprint with the committed snapshot (fails on growth > 2 %). Deadlines at 168 MHz, CPI 1.
+step "firmware h32: closed loop, host = target, latency (M = 1), footprint snapshot"
+timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
+  --weights weights/dev/coverage-h32-init.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
+  --flash-kib 128 --ram-kib 192 --snapshot firmware/footprint-h32.txt
+
+step "firmware h128: closed loop, host = target, latency (TF, TF*-1 at M = 1), footprint snapshot"
+timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
+  --weights weights/dev/coverage-h128-init.tfw --strategies tf,tfstar1 --samples 1 \
+  --flash-kib 1024 --ram-kib 128 --snapshot firmware/footprint-h128.txt
+
 printf '\nci.sh: all green in %ss\n' "$(( $(date +%s) - start ))"

@@ -67,10 +67,11 @@ impl Suite {
             let fd = (f(i, h) - f(i, -h)) / (2.0 * h);
             let tol = abs + rel * a.abs().max(fd.abs());
             let excess = (a - fd).abs() - tol;
-            if !(excess <= 0.0) {
+            // NaN (from either side) fails.
+            if excess.is_nan() || excess > 0.0 {
                 ok = false;
             }
-            if !(excess <= worst_excess) {
+            if excess.is_nan() || excess > worst_excess {
                 worst_excess = excess;
                 worst = i;
             }

@@ -5,6 +5,7 @@
 
 pub mod coverage;
 pub mod init;
+pub mod latency;
 pub mod signal_csv;
 pub mod spec;
 pub mod spec_cmd;

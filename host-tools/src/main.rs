@@ -29,6 +29,8 @@ enum Command {
     Spec(SpecCommand),
     /// Write an untrained model blob (PyTorch-default initialisation) for development.
     Init(init_cli::InitArgs),
+    /// Check that the controller step fits its deadline (host, or the firmware under QEMU).
+    VerifyLatency(latency_cli::LatencyArgs),
     /// Panics on purpose, so tests can check that the panic hook reports one line.
     #[command(hide = true)]
     InternalPanic,
@@ -112,6 +114,7 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
             spec_cmd::eval(&a.spec.input(), &a.signals, &opts, out)?
         }
         Command::Init(a) => init_cli::run(a, out)?,
+        Command::VerifyLatency(a) => latency_cli::run(a, out)?,
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
 }
@@ -182,6 +185,159 @@ mod init_cli {
             opts.seed
         )?;
         Ok(Outcome::Pass)
+    }
+}
+
+/// `tfstl verify-latency`.
+mod latency_cli {
+    use anyhow::Result;
+    use clap::Args;
+    use std::io::Write;
+    use std::path::PathBuf;
+    use tfstl_tools::Outcome;
+    use tfstl_tools::latency::host::{self, HostOptions};
+    use tfstl_tools::latency::qemu::{self, QemuOptions};
+    use tfstl_tools::latency::{LatencyError, parse_strategies};
+
+    #[derive(Args)]
+    pub struct LatencyArgs {
+        /// The weights blob.
+        #[arg(long, value_name = "W.tfw")]
+        weights: PathBuf,
+        /// Strategies to time (tf, open-loop, tfstarN).
+        #[arg(long, default_value = "tf,tfstar1,tfstar3")]
+        strategies: String,
+        /// Disturbance samples M for TF* (host: default the blob's; qemu: filter).
+        #[arg(long, value_name = "M")]
+        samples: Option<u16>,
+        /// Deadline per step, e.g. 500ms, 0.5s, 800us (default: the blob's control period).
+        #[arg(long, value_name = "TIME", value_parser = parse_time)]
+        deadline: Option<f64>,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Host: episodes per strategy.
+        #[arg(long, default_value_t = 20)]
+        episodes: usize,
+        /// Host: most cores (and worker threads) to use, each thread pinned to one.
+        #[arg(long, default_value_t = 2)]
+        cores: usize,
+        /// Host: keep the cores not used by the workers busy.
+        #[arg(long)]
+        load: bool,
+        /// Host: seed of the random episodes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Build and run the firmware under QEMU (Cortex-M4F) instead of timing on the host.
+        #[arg(long)]
+        qemu: bool,
+        /// QEMU: the firmware workspace.
+        #[arg(long, value_name = "DIR")]
+        firmware: Option<PathBuf>,
+        /// QEMU: core clock for converting instructions to time.
+        #[arg(long, default_value_t = 168.0)]
+        mhz: f64,
+        /// QEMU: cycles per instruction assumed (1 = a lower bound on time).
+        #[arg(long, default_value_t = 1.0)]
+        cpi: f64,
+        /// QEMU: flash budget in KiB.
+        #[arg(long, default_value_t = 1024)]
+        flash_kib: u64,
+        /// QEMU: RAM budget in KiB (static + peak stack).
+        #[arg(long, default_value_t = 192)]
+        ram_kib: u64,
+        /// QEMU: compare the footprint with this snapshot (fail on growth over --tolerance).
+        #[arg(long, value_name = "FILE")]
+        snapshot: Option<PathBuf>,
+        /// QEMU: write the footprint snapshot to FILE.
+        #[arg(long, value_name = "FILE")]
+        write_snapshot: Option<PathBuf>,
+        /// QEMU: allowed footprint growth over the snapshot, percent.
+        #[arg(long, default_value_t = 2.0)]
+        tolerance_pct: f64,
+    }
+
+    /// `500ms`, `0.5s`, `800us`, or seconds.
+    fn parse_time(s: &str) -> Result<f64, String> {
+        let (num, scale) = if let Some(n) = s.strip_suffix("ms") {
+            (n, 1e-3)
+        } else if let Some(n) = s.strip_suffix("us") {
+            (n, 1e-6)
+        } else if let Some(n) = s.strip_suffix('s') {
+            (n, 1.0)
+        } else {
+            (s, 1.0)
+        };
+        match num.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() && v > 0.0 => Ok(v * scale),
+            _ => Err(format!("expected a positive time like 500ms, found `{s}`")),
+        }
+    }
+
+    fn default_firmware() -> PathBuf {
+        let here = PathBuf::from("firmware");
+        if here.join("Cargo.toml").is_file() {
+            return here;
+        }
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware"))
+    }
+
+    pub fn run(a: LatencyArgs, out: &mut dyn Write) -> Result<Outcome> {
+        let strategies = parse_strategies(&a.strategies)?;
+        for (name, v) in [
+            ("--mhz", a.mhz),
+            ("--cpi", a.cpi),
+            ("--tolerance-pct", a.tolerance_pct + 1.0),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(
+                    LatencyError::Usage(format!("{name} must be a positive number")).into(),
+                );
+            }
+        }
+        let pass = if a.qemu {
+            let r = qemu::run(&QemuOptions {
+                weights: a.weights,
+                firmware: a.firmware.unwrap_or_else(default_firmware),
+                strategies,
+                samples: a.samples,
+                mhz: a.mhz,
+                cpi: a.cpi,
+                deadline_s: a.deadline,
+                flash_budget: a.flash_kib * 1024,
+                ram_budget: a.ram_kib * 1024,
+                snapshot: a.snapshot,
+                write_snapshot: a.write_snapshot,
+                tolerance: a.tolerance_pct / 100.0,
+            })?;
+            if a.json {
+                writeln!(out, "{}", serde_json::to_string(&r)?)?;
+            } else {
+                write!(out, "{}", r.render())?;
+            }
+            r.pass
+        } else {
+            if a.cores == 0 {
+                return Err(LatencyError::Usage("--cores must be at least 1".into()).into());
+            }
+            let r = host::run(&HostOptions {
+                weights: a.weights,
+                episodes: a.episodes,
+                strategies,
+                samples: a.samples,
+                cores: a.cores,
+                load: a.load,
+                deadline_s: a.deadline,
+                seed: a.seed,
+            })?;
+            if a.json {
+                writeln!(out, "{}", serde_json::to_string(&r)?)?;
+            } else {
+                write!(out, "{}", r.render())?;
+            }
+            r.pass
+        };
+        Ok(if pass { Outcome::Pass } else { Outcome::Fail })
     }
 }
 
