@@ -17,8 +17,15 @@ pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     }
 }
 
-/// Outputs kept in registers per block of [`gemv_acc`].
+/// Outputs kept in registers per block of [`gemv_acc`]: 16 for the host's vector units, 8 on
+/// 32-bit Arm, whose FPU has 32 single registers — 16 accumulators plus 16 weights and the
+/// input do not fit and spill (measured under QEMU: 3.8 instructions per multiply-add at 16).
+/// The block size changes no bits: each output's sum keeps its order.
+#[cfg(not(target_arch = "arm"))]
 const BLOCK: usize = 16;
+/// Outputs kept in registers per block of [`gemv_acc`] (see the other definition).
+#[cfg(target_arch = "arm")]
+const BLOCK: usize = 8;
 
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///

@@ -1,0 +1,121 @@
+//! Instruction counts of the kernels under one controller step (NH = 128 blob): where the
+//! time of an adapting step goes on the M4F. Prints `kernel NAME instr=N` lines.
+#![no_std]
+#![no_main]
+
+use core::hint::black_box;
+use cortex_m_rt::entry;
+use cortex_m_semihosting::hprintln;
+use static_cell::ConstStaticCell;
+use tfstl::dynamics::Dynamics;
+use tfstl::encoder::MlpEncoder;
+use tfstl::nn::{Gates, LstmState};
+use tfstl::rng::Rng;
+use tfstl::rollout::{Grads, Rollout, Start, Tape};
+use tfstl_episodes::fixed::h128::{NE, NH};
+use tfstl_episodes::fixed::{CAP, N, NP, NS, NT, T};
+use tfstl_firmware::blobs;
+use tfstl_firmware::board::Clock;
+
+static TAPE: ConstStaticCell<Tape<4, 2, NH, T, N>> = ConstStaticCell::new(Tape::new());
+static GX: ConstStaticCell<[[f32; 4]; N]> = ConstStaticCell::new([[0.0; 4]; N]);
+
+/// Instructions of `f`, run `reps` times, per run.
+fn count(clock: &Clock, name: &str, reps: u32, mut f: impl FnMut()) {
+    let t0 = clock.ticks();
+    for _ in 0..reps {
+        f();
+    }
+    let n = Clock::instructions(t0, clock.ticks()) / u64::from(reps);
+    hprintln!("kernel {} instr={}", name, n);
+}
+
+#[entry]
+fn main() -> ! {
+    let Some(p) = cortex_m::Peripherals::take() else {
+        tfstl_firmware::board::exit(false)
+    };
+    let clock = Clock::start(p.SYST);
+    let Ok(d) =
+        tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(&blobs::H128.0)
+    else {
+        tfstl_firmware::board::exit(false)
+    };
+    let m = &d.model;
+    let b = m.config.dynamics;
+    let mut rng = Rng::new(1);
+    let x = [4.0f32, -3.0, 1.5, 1.0];
+    let u = [0.5f32, 0.1];
+    count(&clock, "expf", 1000, || {
+        black_box(libm::expf(black_box(-0.7)));
+    });
+    count(&clock, "tanhf", 1000, || {
+        black_box(libm::tanhf(black_box(0.7)));
+    });
+    count(&clock, "sincosf", 1000, || {
+        black_box(libm::sincosf(black_box(1.3)));
+    });
+    count(&clock, "atanf", 1000, || {
+        black_box(libm::atanf(black_box(0.3)));
+    });
+    count(&clock, "tanf", 1000, || {
+        black_box(libm::tanf(black_box(0.3)));
+    });
+    count(&clock, "rng_gaussian", 1000, || {
+        black_box(rng.gaussian());
+    });
+    count(&clock, "bicycle_step", 100, || {
+        black_box(b.step(black_box(&x), black_box(&u)));
+    });
+    count(&clock, "bicycle_step_vjp", 100, || {
+        black_box(b.step_vjp(
+            black_box(&x),
+            black_box(&u),
+            black_box(&[1.0, 0.5, 0.2, 0.1]),
+        ));
+    });
+    let lstm = m.policy.lstm;
+    let mut s = LstmState::<NH>::zeros();
+    let mut g: Gates<NH> = [[0.0; NH]; 4];
+    let xin = m.policy.input.apply(&x);
+    count(&clock, "lstm_gates_nh128", 10, || {
+        lstm.gates(black_box(&xin), black_box(&s.h), &mut g);
+    });
+    count(&clock, "lstm_step_nh128", 10, || {
+        lstm.step_in_place(black_box(&xin), &mut s, &mut g);
+    });
+    let head = m.policy.head;
+    count(&clock, "head_nh128", 100, || {
+        black_box(m.policy.control(head, black_box(&s.h)));
+    });
+    let ro = Rollout {
+        policy: &m.policy,
+        dynamics: &b,
+    };
+    let tape = TAPE.take();
+    let gx = GX.take();
+    let w = [[0.01f32, 0.001]; T];
+    let st = s;
+    count(&clock, "rollout_forward_55", 1, || {
+        let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, None);
+    });
+    for (k, g) in gx.iter_mut().enumerate() {
+        *g = [0.01 * k as f32, 0.0, 0.0, 0.001];
+    }
+    let mut hg = tfstl::nn::DenseParams::<NH, 2>::zeros();
+    count(&clock, "rollout_backward_55", 1, || {
+        let _ = ro.backward(
+            head,
+            tape,
+            None,
+            None,
+            &mut gx[..],
+            None,
+            Grads {
+                head: Some(&mut hg),
+                lstm: None,
+            },
+        );
+    });
+    tfstl_firmware::board::exit(true)
+}
