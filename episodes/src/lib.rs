@@ -59,7 +59,7 @@ pub struct StepInfo {
     pub t: u16,
     /// The control.
     pub u: [f32; NU],
-    /// The controller's report (adaptation steps, E[ρ] before and after).
+    /// The controller's report (adaptation steps, E\[ρ\] before and after).
     pub report: StepReport,
 }
 
