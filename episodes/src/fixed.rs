@@ -25,8 +25,8 @@ pub const T: usize = 55;
 pub const N: usize = T + 1;
 /// Disturbance-sample capacity (largest `M`).
 pub const M: usize = 4;
-/// STL workspace rows for exact robustness: nodes + 3.
-pub const W: usize = CAP + 3;
+/// STL workspace rows for exact robustness: nodes + 5 (`tfstl::stl::workspace_floats`' docs).
+pub const W: usize = CAP + 5;
 
 /// A firmware model: MLP encoder over `[x_cov]`, hidden size `NH`, code size `NE`.
 pub type FwModel<'a, const NH: usize, const NE: usize> =

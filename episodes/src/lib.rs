@@ -133,7 +133,8 @@ impl core::error::Error for EpisodeError {}
 
 /// Caller-owned buffers of an episode (`static`-friendly): the realised trajectory of up to
 /// `N` states, its `NS` signals, and `W` rows of `N` floats of STL workspace (`W` ≥ formula
-/// nodes + 3 for exact robustness).
+/// nodes + 5 for exact robustness: `Formula::robustness` needs
+/// `(nodes + 5) · n` floats).
 pub struct Work<const N: usize, const NS: usize, const W: usize> {
     traj: [[f32; NX]; N],
     sig: [[f32; N]; NS],
@@ -238,8 +239,7 @@ pub fn run_episode<
         .eval_states(&work.traj[..n], sig)
         .map_err(EpisodeError::Signals)?;
     let s = Signals::new(sig, n).map_err(EpisodeError::Robustness)?;
-    let floats = (W * N).min((model.config.formula.len() + 3) * n);
-    let mut ws = Workspace::new(&mut work.ws.as_flattened_mut()[..floats], &mut []);
+    let mut ws = Workspace::new(work.ws.as_flattened_mut(), &mut []);
     result.rho = model
         .config
         .formula

@@ -71,8 +71,6 @@ pub enum InitError {
         /// The asked-for size.
         ne: usize,
     },
-    /// The built-in task configuration failed (a bug).
-    Task(coverage::CoverageError),
     /// Encoding failed.
     Blob(BlobError),
 }
@@ -94,7 +92,6 @@ impl fmt::Display for InitError {
             InitError::UnsupportedCode { ne, .. } => {
                 write!(f, "the CNN's code size is {CNN_CODE}, not {ne}")
             }
-            InitError::Task(e) => write!(f, "{e}"),
             InitError::Blob(e) => write!(f, "encoding the blob: {e}"),
         }
     }
@@ -196,7 +193,7 @@ fn blob<EP: EncoderLayout, const NH: usize, const NE: usize>(
     opts: &InitOptions,
 ) -> Result<Vec<u8>, InitError> {
     let params = init_params::<EP, NH, NE>(encoder, opts.seed);
-    let config = coverage::config().map_err(InitError::Task)?;
+    let config = coverage::config();
     let producer = format!("tfstl-tools {} init", env!("CARGO_PKG_VERSION"));
     let note = format!(
         "untrained: PyTorch-default initialisation, task {}, NH {NH}, NE {NE}",

@@ -4,12 +4,14 @@
 //! library and turns errors into one line on stderr with exit status 2.
 
 pub mod coverage;
+pub mod demos;
 pub mod init;
 pub mod latency;
 pub mod signal_csv;
 pub mod spec;
 pub mod spec_cmd;
 pub mod spec_eval;
+pub mod task;
 
 /// How a command that ran to completion came out. Errors (bad input, unreadable files) are
 /// not outcomes: the binary reports them with exit status 2.
@@ -30,3 +32,4 @@ impl Outcome {
         }
     }
 }
+pub mod train;

@@ -2,7 +2,7 @@
 //! threads pinned to at most `cores` cores, wall-clock time of every `Controller::step`.
 
 use super::{LatencyError, Percentiles};
-use crate::coverage::{X_COV, X0_HI, X0_LO};
+use crate::task::Task;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -27,7 +27,7 @@ pub const NT: usize = 8;
 pub const MAX_SAMPLES: usize = 16;
 const T: usize = 55;
 const N: usize = T + 1;
-const W: usize = CAP + 3;
+const W: usize = CAP + 5;
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -154,14 +154,20 @@ pub fn read_blob(path: &Path) -> Result<(AlignedBlob, Header), LatencyError> {
     Ok((AlignedBlob::new(&bytes), header))
 }
 
-/// `n` random coverage episodes with strategy `s` (the same environments and states for every
-/// strategy, given the seed).
+/// `n` random coverage episodes with strategy `s`: environments and initial states drawn as
+/// the task does (the same ones for every strategy, given the seed).
 pub fn random_episodes(n: usize, s: Strategy, samples: u16, seed: u64) -> Vec<Episode> {
+    let task = Task::coverage();
     let mut rng = Rng::new(seed);
     (0..n)
         .map(|i| Episode {
-            x_cov: rng.uniform_in(X_COV.0, X_COV.1),
-            x0: core::array::from_fn(|k| rng.uniform_in(X0_LO[k], X0_HI[k])),
+            x_cov: task
+                .sample_env(&mut rng)
+                .params()
+                .first()
+                .copied()
+                .unwrap_or(0.0),
+            x0: task.sample_x0(&mut rng),
             strategy: s,
             samples,
             seed: seed.wrapping_add(1000 + i as u64),

@@ -32,7 +32,7 @@ pub struct Signals<'a> {
 impl<'a> Signals<'a> {
     /// Wraps `data` holding `data.len() / n` signals of `n ≥ 1` samples each.
     pub fn new(data: &'a [f32], n: usize) -> Result<Self, StlError> {
-        if n == 0 || data.len() % n != 0 {
+        if n == 0 || !data.len().is_multiple_of(n) {
             return Err(StlError::LengthMismatch);
         }
         Ok(Signals { data, n })
@@ -117,11 +117,13 @@ pub struct Step {
 
 /// Rows of `n` floats of algorithm scratch that every evaluation needs beside the traces.
 const SCRATCH_ROWS: usize = BACKWARD_ROWS;
+// The sizes stated in the docs of `workspace_floats`.
+const _: () = assert!(SCRATCH_ROWS == 12 && FORWARD_ROWS == 5);
 
 /// `f32` workspace elements that suffice for every evaluation of a formula of `nodes` nodes on
-/// `n` samples: `(2 · nodes + 6) · n` (node traces, their adjoints, algorithm scratch).
+/// `n` samples: `(2 · nodes + 12) · n` (node traces, their adjoints, algorithm scratch).
 /// [`Formula::robustness`], [`Formula::trace`], [`Formula::explain`] and the exact-mode
-/// [`Formula::gradient`] need only `(nodes + 3) · n`.
+/// [`Formula::gradient`] need only `(nodes + 5) · n`.
 pub const fn workspace_floats(nodes: usize, n: usize) -> usize {
     nodes
         .saturating_mul(2)
@@ -175,10 +177,12 @@ impl<'a> Workspace<'a> {
         } else {
             FORWARD_ROWS
         };
-        let s = rows * n;
-        let (head, scratch) = if self.main.len() >= t + a + s {
-            self.main.split_at_mut(t + a)
-        } else if self.main.len() >= t + a && self.extra.len() >= s {
+        let s = rows.checked_mul(n).ok_or(too_small)?;
+        let ta = t.checked_add(a).ok_or(too_small)?;
+        let all = ta.checked_add(s).ok_or(too_small)?;
+        let (head, scratch) = if self.main.len() >= all {
+            self.main.split_at_mut(ta)
+        } else if self.main.len() >= ta && self.extra.len() >= s {
             (&mut self.main[..], &mut self.extra[..])
         } else {
             return Err(too_small);
