@@ -3,6 +3,8 @@
 //! Exit status: 0 done / passed, 1 checked and failed, 2 bad input or any other error (one
 //! line on stderr, never a Rust panic message).
 
+mod cli_init;
+mod cli_latency;
 mod cli_weights;
 
 use anyhow::Result;
@@ -39,6 +41,10 @@ enum Command {
     Inspect(cli_weights::InspectArgs),
     /// Run one closed-loop episode of a blob's controller; CSV of states and controls, then rho.
     Rollout(cli_weights::RolloutArgs),
+    /// Write an untrained model blob (PyTorch-default initialisation) for development.
+    Init(cli_init::InitArgs),
+    /// Check that the controller step fits its deadline (host, or the firmware under QEMU).
+    VerifyLatency(cli_latency::LatencyArgs),
     /// Expert demonstrations: generate human-like runs, import recorded ones, plot them.
     #[command(subcommand)]
     Demos(DemosCommand),
@@ -216,6 +222,8 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
         Command::Export(a) => cli_weights::export(a, out)?,
         Command::Inspect(a) => cli_weights::inspect(a, out)?,
         Command::Rollout(a) => cli_weights::rollout(a, out)?,
+        Command::Init(a) => cli_init::run(a, out)?,
+        Command::VerifyLatency(a) => cli_latency::run(a, out)?,
         Command::Demos(c) => demos_cmd(c, out)?,
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
