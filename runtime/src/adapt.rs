@@ -3,9 +3,11 @@
 //! `N_gd` steps were taken, take one optimiser step on the head along ∇E\[ρ\].
 //!
 //! Worst-case work per call is fixed by `(M, N_gd, K)`: one forward pass of `M` rollouts, then
-//! per step `M` forward+backward passes and `M` forward passes. A step that yields a non-finite
-//! parameter, gradient or robustness is undone: the head returns to the last good one and the
-//! optimiser state is cleared.
+//! per step `M` backward passes, `M − 1` forward passes for the gradient (the last sample's
+//! rollout is still on the tape from the estimate) and `M` forward passes for the new
+//! estimate: for M = 1 and N_gd = 3, four forward and three backward passes. A step that
+//! yields a non-finite parameter, gradient or robustness is undone: the head returns to the
+//! last good one and the optimiser state is cleared.
 
 use crate::dynamics::Dynamics;
 use crate::nn::{Dense, DenseParams, ParamSet};
@@ -273,25 +275,43 @@ impl<
         &self,
         head: Dense<'_, NH, NU>,
         buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+        gates: Option<&mut GateTape<NH, T>>,
+        grad: &mut DenseParams<NH, NU>,
+    ) -> Result<f32, AdaptError> {
+        self.value_and_grad_from(head, buf, gates, grad, false)
+    }
+
+    /// [`Estimate::value_and_grad`]; with `tape_has_last` the tape already holds the last
+    /// sample's rollout at this head (as [`Estimate::value`] leaves it), so its forward pass
+    /// is skipped. Samples are processed last first, then in order; the value is summed in
+    /// sample order, so it equals [`Estimate::value`] bit for bit either way.
+    fn value_and_grad_from<const N: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
         mut gates: Option<&mut GateTape<NH, T>>,
         grad: &mut DenseParams<NH, NU>,
+        tape_has_last: bool,
     ) -> Result<f32, AdaptError> {
         self.check()?;
         let scale = 1.0 / self.w.len() as f32;
-        let mut sum = 0.0f32;
+        let last = self.w.len() - 1;
         let k = self.steps;
-        for w in self.w {
-            self.rollout.forward(
-                head,
-                self.start,
-                &w[..k],
-                None,
-                &mut buf.tape,
-                gates.as_deref_mut(),
-            )?;
+        let (mut sum, mut rho_last) = (0.0f32, 0.0f32);
+        for i in core::iter::once(last).chain(0..last) {
+            if !(i == last && tape_has_last && gates.is_none()) {
+                self.rollout.forward(
+                    head,
+                    self.start,
+                    &self.w[i][..k],
+                    None,
+                    &mut buf.tape,
+                    gates.as_deref_mut(),
+                )?;
+            }
             let gx = &mut buf.gx[..k + 1];
             gx.fill([0.0; NX]);
-            sum += robustness_grad(
+            let rho = robustness_grad(
                 self.formula,
                 self.signals,
                 self.history,
@@ -301,6 +321,11 @@ impl<
                 &mut buf.traj,
                 gx,
             )?;
+            if i == last {
+                rho_last = rho;
+            } else {
+                sum += rho;
+            }
             self.rollout.backward(
                 head,
                 &buf.tape,
@@ -314,7 +339,7 @@ impl<
                 },
             )?;
         }
-        Ok(sum / self.w.len() as f32)
+        Ok((sum + rho_last) / self.w.len() as f32)
     }
 }
 
@@ -349,7 +374,8 @@ pub fn adapt<
     state.good.clone_from(&state.head);
     while rho < 0.0 && report.steps < cfg.max_steps {
         state.grad.zero();
-        est.value_and_grad(state.head.view(), buf, None, &mut state.grad)?;
+        // `value` just left the last sample's rollout at this head on the tape.
+        est.value_and_grad_from(state.head.view(), buf, None, &mut state.grad, true)?;
         let ok = state.grad.all_finite() && {
             // Ascent on E[ρ]: the optimisers minimise, so step along −∇.
             state.grad.scale(-1.0);

@@ -180,3 +180,69 @@ fn reset_restores_the_trained_head() {
     head.reset(w.head.view());
     assert_eq!(head.head, w.head);
 }
+
+#[test]
+fn reusing_the_estimates_tape_changes_no_bit() {
+    // Algorithm 2 written out with the public API (every gradient recomputes its forward
+    // passes) must give the head `adapt` gives, bit for bit.
+    let cfg = AdaptConfig {
+        samples: M as u16,
+        max_steps: 3,
+        ..Default::default()
+    };
+    let (r, head, w) = run(&Bicycle::PAPER, &cfg);
+    let policy = w.policy();
+    let s = lstm_state(7);
+    let signals = signals();
+    let formula = formula();
+    let dist = disturbances(5);
+    let est = Estimate {
+        rollout: Rollout {
+            policy: &policy,
+            dynamics: &Bicycle::PAPER,
+        },
+        formula: &formula,
+        signals: &signals,
+        start: Start::Cached { x: x0(), state: &s },
+        history: &[x0()],
+        w: &dist,
+        steps: T,
+        mode: cfg.mode,
+    };
+    let mut buf = Box::new(Buf::new());
+    let mut p = w.head.clone();
+    let (mut m, mut v) = (
+        tfstl::nn::DenseParams::<NH, NU>::zeros(),
+        tfstl::nn::DenseParams::<NH, NU>::zeros(),
+    );
+    let mut rho = est.value(p.view(), &mut buf).unwrap();
+    assert_eq!(rho.to_bits(), r.rho_before.to_bits());
+    for t in 1..=3 {
+        let mut g = tfstl::nn::DenseParams::<NH, NU>::zeros();
+        let again = est
+            .value_and_grad(p.view(), &mut buf, None, &mut g)
+            .unwrap();
+        assert_eq!(
+            again.to_bits(),
+            rho.to_bits(),
+            "value_and_grad's value is value's"
+        );
+        g.scale(-1.0);
+        for i in 0..2 {
+            cfg.optimizer.step(
+                t,
+                p.tensor_mut(i),
+                g.tensor(i),
+                m.tensor_mut(i),
+                v.tensor_mut(i),
+            );
+        }
+        rho = est.value(p.view(), &mut buf).unwrap();
+    }
+    assert_eq!(rho.to_bits(), r.rho_after.to_bits());
+    for i in 0..2 {
+        let a: Vec<u32> = head.head.tensor(i).iter().map(|x| x.to_bits()).collect();
+        let b: Vec<u32> = p.tensor(i).iter().map(|x| x.to_bits()).collect();
+        assert_eq!(a, b);
+    }
+}
