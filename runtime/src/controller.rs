@@ -36,7 +36,7 @@ pub enum Strategy {
 }
 
 /// What a step did.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct StepReport {
     /// Index of the state that was consumed.
     pub t: u16,

@@ -9,6 +9,50 @@
 //! Configuration (weights, spec) is read-only and separate from state (LSTM h/c, tape,
 //! optimiser moments, scratch), which the caller owns, so firmware can keep everything in
 //! `static`s.
+//!
+//! # Example: fly a controller from a blob
+//!
+//! A `.tfw` blob ([`weights`]) carries the weights, the plant, the STL spec and its signal
+//! maps. Decoding checks everything and views the weights in place (keep the blob 16-byte
+//! aligned, e.g. in flash); the caller owns the controller state.
+//!
+//! ```
+//! use tfstl::controller::{ControllerState, Strategy};
+//! use tfstl::dynamics::Dynamics;
+//! use tfstl::encoder::{MlpEncoder, MlpEncoderTape};
+//! use tfstl::weights;
+//!
+//! #[repr(C, align(16))]
+//! struct Aligned<T: ?Sized>(T);
+//! static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!("../../tests/golden/tiny.tfw"));
+//!
+//! // Shapes are const generics checked against the blob's header: an MLP encoder over one
+//! // environment parameter (code 3), NH = 4, spec capacities 32 nodes / 4 signals / 4 terms.
+//! let model = weights::decode::<MlpEncoder<1, 3>, 4, 3, 32, 4, 4>(&BLOB.0)?.model;
+//! let ctl = model.controller(Strategy::TfStar(3));
+//!
+//! // T = 55 steps, N = 56 states, up to M = 4 disturbance samples. On a device this is a
+//! // `static` (its constructor is `const`).
+//! let mut state = Box::new(ControllerState::<4, 2, 4, 55, 56, 4, 4, 32>::new());
+//! let env = [5.0]; // x_cov: where the coverage disc is
+//! let mut x = [5.0, -3.0, 1.57, 0.5];
+//! let mut scratch = MlpEncoderTape::zeros();
+//! model.reset(&ctl, &mut state, &env, &env, &x, 42, &mut scratch)?;
+//!
+//! let plant = model.config.dynamics;
+//! for _ in 0..5 {
+//!     let (u, report) = match ctl.step(&mut state, &x) {
+//!         Ok(step) => step,
+//!         // A bad state is an error, never a NaN control: brake, wheel straight.
+//!         Err(_) => (ctl.fallback(), Default::default()),
+//!     };
+//!     if let Some(a) = report.adapt {
+//!         assert!(a.steps <= 3);
+//!     }
+//!     x = plant.step(&x, &plant.actuate(&u, &[0.0, 0.0]));
+//! }
+//! # Ok::<(), Box<dyn core::error::Error>>(())
+//! ```
 #![no_std]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
