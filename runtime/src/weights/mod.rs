@@ -13,7 +13,7 @@
 //!
 //! [`decode`] never allocates and never panics; every failure is a [`BlobError`] that names
 //! the check. The weights are viewed in place, so firmware can `include_bytes!` an aligned blob
-//! and run from flash. With the `std` feature, [`encode`] writes blobs.
+//! and run from flash. With the `std` feature, `encode` writes blobs.
 //!
 //! Versioning: a reader accepts exactly the versions it lists (this one: 1); anything else —
 //! newer or older — is [`BlobError::UnsupportedVersion`], never misread.
