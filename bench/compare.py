@@ -57,7 +57,9 @@ def parse_checks(log):
             m = pat.search(line)
             if m:
                 kv = dict(p.split("=") for p in m.group(3).split())
-                checks[f"nh{m.group(1)}_m{m.group(2)}"] = {k: float(v) for k, v in kv.items()}
+                checks[f"nh{m.group(1)}_m{m.group(2)}"] = {
+                    k: v if k.endswith("_bits") else float(v) for k, v in kv.items()
+                }
     return checks
 
 

@@ -241,8 +241,8 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
         }
     }
 
-    /// Prints the values `bench/compare.py` checks against PyTorch, and asserts that the
-    /// TF*-3 case really takes all three steps.
+    /// Prints the values `bench/compare.py` checks against PyTorch (and their bits, to compare
+    /// builds), and asserts that the TF*-3 case really takes all three steps.
     fn check(&self) {
         let mut buf = Box::new(Buf::<NH>::new());
         for m in MS {
@@ -269,8 +269,13 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
             );
             eprintln!(
                 "tfstl-check nh={NH} m={m} rho={rho:.6} grad_norm={norm:.6e} \
-                 tfstar3_rho_before={:.6} tfstar3_rho_after={:.6} tfstar3_steps={}",
-                a.rho_before, a.rho_after, a.steps
+                 tfstar3_rho_before={:.6} tfstar3_rho_after={:.6} tfstar3_steps={} \
+                 rho_bits={:#010x} grad_norm_bits={:#018x}",
+                a.rho_before,
+                a.rho_after,
+                a.steps,
+                rho.to_bits(),
+                norm.to_bits()
             );
         }
     }
