@@ -4,7 +4,9 @@
 //! library and turns errors into one line on stderr with exit status 2.
 
 pub mod convert;
+pub mod coverage;
 pub mod demos;
+pub mod init;
 pub mod inspect;
 pub mod rollout_cmd;
 pub mod signal_csv;
