@@ -6,13 +6,16 @@
 pub mod convert;
 pub mod coverage;
 pub mod demos;
+pub mod figure;
 pub mod init;
 pub mod inspect;
 pub mod rollout_cmd;
 pub mod signal_csv;
+pub mod simulate;
 pub mod spec;
 pub mod spec_cmd;
 pub mod spec_eval;
+pub mod table;
 pub mod task;
 pub mod tfw;
 

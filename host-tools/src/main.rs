@@ -44,6 +44,9 @@ enum Command {
     Demos(DemosCommand),
     /// Write an untrained model blob (PyTorch-default initialisation) for development.
     Init(init_cli::InitArgs),
+    /// Closed-loop evaluation: every strategy on random environments and initial states under
+    /// disturbance; success rate, robustness and per-step compute time.
+    Simulate(simulate_cli::SimulateArgs),
     /// Panics on purpose, so tests can check that the panic hook reports one line.
     #[command(hide = true)]
     InternalPanic,
@@ -220,6 +223,7 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
         Command::Rollout(a) => cli_weights::rollout(a, out)?,
         Command::Demos(c) => demos_cmd(c, out)?,
         Command::Init(a) => init_cli::run(a, out)?,
+        Command::Simulate(a) => simulate_cli::run(a, out)?,
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
 }
@@ -289,6 +293,103 @@ mod init_cli {
             opts.nh,
             opts.seed
         )?;
+        Ok(Outcome::Pass)
+    }
+}
+
+/// `tfstl simulate`.
+mod simulate_cli {
+    use anyhow::Result;
+    use clap::Args;
+    use std::io::Write;
+    use std::path::PathBuf;
+    use tfstl_tools::Outcome;
+    use tfstl_tools::simulate::{self, DEFAULT_TRIALS, DEFAULT_WEIGHTS, SimOptions, StrategyKind};
+    use tfstl_tools::task::Task;
+
+    /// A parsed `--strategies` list.
+    #[derive(Clone)]
+    pub struct Strategies(Vec<StrategyKind>);
+
+    fn parse_strategies(s: &str) -> Result<Strategies, String> {
+        StrategyKind::parse_list(s).map(Strategies)
+    }
+
+    fn parse_positive(s: &str) -> Result<usize, String> {
+        match s.parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(format!("expected a whole number ≥ 1, found `{s}`")),
+        }
+    }
+
+    fn parse_finite(s: &str) -> Result<f32, String> {
+        match s.parse::<f32>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(format!("expected a finite number, found `{s}`")),
+        }
+    }
+
+    #[derive(Args)]
+    pub struct SimulateArgs {
+        /// Controller blob (default: the shipped paper-size model, LSTM 128 + CNN encoder).
+        #[arg(long, value_name = "W.tfw", default_value = DEFAULT_WEIGHTS)]
+        weights: PathBuf,
+        /// Task: environment and initial-state sampling, rendering (built-in name or TOML file).
+        #[arg(long, value_name = "NAME|FILE", default_value = "coverage")]
+        task: String,
+        /// Comma-separated: open-loop, tf, tfstarN (up to N adaptation steps per step), baseline.
+        #[arg(long, value_name = "LIST", value_parser = parse_strategies,
+              default_value = "open-loop,tf,tfstar1,tfstar3,baseline")]
+        strategies: Strategies,
+        /// Number of trials (environment, initial state, disturbance sequence).
+        #[arg(long, value_name = "N", value_parser = parse_positive, default_value_t = DEFAULT_TRIALS)]
+        trials: usize,
+        /// Seed of the trials (same seed: same trajectories and table, timings aside).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Fix the environment: coverage disc at X (e.g. 11, out of distribution).
+        #[arg(long, value_name = "X", value_parser = parse_finite, allow_negative_numbers = true)]
+        x_cov: Option<f32>,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Write trajectories.png, robustness.png and step_times.png into DIR.
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
+        /// Worker threads (1 keeps step timings on one otherwise idle core).
+        #[arg(long, value_name = "N", value_parser = parse_positive, default_value_t = 1)]
+        threads: usize,
+    }
+
+    pub fn run(a: SimulateArgs, out: &mut dyn Write) -> Result<Outcome> {
+        let opts = SimOptions {
+            weights: a.weights,
+            task: a.task,
+            strategies: a.strategies.0,
+            trials: a.trials,
+            seed: a.seed,
+            x_cov: a.x_cov,
+            threads: a.threads,
+            progress: true,
+        };
+        let sim = simulate::simulate(&opts)?;
+        let plots = match &a.plots {
+            Some(dir) => {
+                let task = Task::load(&opts.task)?;
+                simulate::plot::write_plots(&sim, &task, dir)?
+            }
+            None => Vec::new(),
+        };
+        if a.json {
+            let mut v = sim.to_json();
+            v["plots"] = serde_json::json!(plots);
+            writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+        } else {
+            write!(out, "{}", sim.text())?;
+            for p in &plots {
+                writeln!(out, "wrote {}", p.display())?;
+            }
+        }
         Ok(Outcome::Pass)
     }
 }

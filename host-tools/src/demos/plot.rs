@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 /// DejaVu Sans (see `host-tools/assets/DejaVuSans-LICENSE.txt`).
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// The family name the embedded font is registered under.
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 /// Panel width in pixels; the height adds the caption so the map itself is square.
 const PANEL: u32 = 300;
 /// Caption height in a panel.
@@ -25,10 +25,14 @@ const CAPTION: u32 = 24;
 /// Panels per row at most.
 const COLS: usize = 8;
 
-fn font() -> Result<(), DemoError> {
+/// Registers the embedded font once; whether it loaded.
+pub(crate) fn font_registered() -> bool {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
-    if ok {
+    *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok())
+}
+
+fn font() -> Result<(), DemoError> {
+    if font_registered() {
         Ok(())
     } else {
         Err(DemoError::Plot("the embedded font did not load".into()))
@@ -40,7 +44,7 @@ fn plot_err(e: impl std::fmt::Display) -> DemoError {
 }
 
 /// A colour per run: evenly spaced hues, darkened for contrast on white.
-fn run_colour(i: usize) -> RGBColor {
+pub(crate) fn run_colour(i: usize) -> RGBColor {
     let h = (i as f64 * 0.618_034) % 1.0;
     let (r, g, b) = hsv(h, 0.85, 0.75);
     RGBColor(r, g, b)
@@ -56,7 +60,7 @@ fn hsv(h: f64, s: f64, v: f64) -> (u8, u8, u8) {
 }
 
 /// The outline of `shape` as a polygon in world coordinates.
-fn outline(shape: &Shape) -> Vec<(f64, f64)> {
+pub(crate) fn outline(shape: &Shape) -> Vec<(f64, f64)> {
     match *shape {
         Shape::Disc { centre, radius } => (0..96)
             .map(|k| {
@@ -75,7 +79,7 @@ fn outline(shape: &Shape) -> Vec<(f64, f64)> {
 }
 
 /// Fill colour of a region by its role in the task's `[driver]` (or grey).
-fn region_colour(task: &Task, i: usize) -> RGBColor {
+pub(crate) fn region_colour(task: &Task, i: usize) -> RGBColor {
     match task.driver() {
         Some(r) if r.cover == i => RGBColor(120, 160, 235),
         Some(r) if r.avoid == i => RGBColor(230, 110, 100),

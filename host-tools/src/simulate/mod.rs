@@ -1,0 +1,474 @@
+//! `tfstl simulate`: closed-loop evaluation of a blob's controller on random environments and
+//! initial states, under the plant's disturbance, for each strategy of the paper.
+//!
+//! A *trial* is one environment, one initial state, one plant-disturbance sequence and one
+//! seed for the controller's own Monte-Carlo samples, all drawn from the trial's index and the
+//! run's seed ([`sample_trials`]); every strategy of a trial sees exactly these. Per strategy
+//! the run records the executed trajectory, its exact robustness ρ (success is ρ > 0), how
+//! many steps adapted (TF*: took at least one gradient step; baseline: ran the optimiser) and
+//! the wall-clock time of every control step, measured around the strategy's `step` call
+//! alone (the plant and the bookkeeping are outside it). The same seed gives the same
+//! trajectories and table, whatever `--threads` (timings aside).
+//!
+//! Default controller: `weights/coverage-h128-cnn.tfw`, the paper-size model (LSTM 128, CNN
+//! encoder over the 4 × 480 × 480 environment image), since this command reproduces the
+//! paper's evaluation; `--weights weights/coverage-h32.tfw` runs the MCU-size one.
+
+pub mod baseline;
+mod closed_loop;
+pub mod lbfgs;
+pub mod plot;
+pub mod stats;
+
+pub use stats::{StrategySummary, TimingSummary};
+
+use crate::rollout_cmd::parse_strategy;
+use crate::table::Table;
+use crate::task::{Env, Task};
+use crate::tfw::{TfwFile, WeightsError};
+use std::path::{Path, PathBuf};
+use tfstl::controller::Strategy;
+use tfstl::dynamics::Dynamics;
+use tfstl::model::{NU, NX};
+use tfstl::rng::Rng;
+
+/// The default controller blob, relative to the repository root.
+pub const DEFAULT_WEIGHTS: &str = "weights/coverage-h128-cnn.tfw";
+/// Default number of trials (the paper's 100 random environments).
+pub const DEFAULT_TRIALS: usize = 100;
+
+/// A way of choosing controls: one of the runtime's strategies, or the shooting baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StrategyKind {
+    /// Open-loop, TF or TF*-n through [`tfstl::controller::Controller`].
+    Runtime(Strategy),
+    /// The L-BFGS shooting method ([`baseline`]).
+    Baseline,
+}
+
+/// The paper's five strategies, in the order of its table.
+pub const ALL_STRATEGIES: [StrategyKind; 5] = [
+    StrategyKind::Runtime(Strategy::OpenLoop),
+    StrategyKind::Runtime(Strategy::Tf),
+    StrategyKind::Runtime(Strategy::TfStar(1)),
+    StrategyKind::Runtime(Strategy::TfStar(3)),
+    StrategyKind::Baseline,
+];
+
+impl StrategyKind {
+    /// `open-loop`, `tf`, `tfstarN` or `baseline`.
+    pub fn name(&self) -> String {
+        match self {
+            StrategyKind::Runtime(Strategy::OpenLoop) => "open-loop".into(),
+            StrategyKind::Runtime(Strategy::Tf) => "tf".into(),
+            StrategyKind::Runtime(Strategy::TfStar(n)) => format!("tfstar{n}"),
+            StrategyKind::Baseline => "baseline".into(),
+        }
+    }
+
+    /// The paper's label: open-loop, TF, TF*-1, TF*-3, baseline.
+    pub fn label(&self) -> String {
+        match self {
+            StrategyKind::Runtime(Strategy::OpenLoop) => "open-loop".into(),
+            StrategyKind::Runtime(Strategy::Tf) => "TF".into(),
+            StrategyKind::Runtime(Strategy::TfStar(n)) => format!("TF*-{n}"),
+            StrategyKind::Baseline => "baseline".into(),
+        }
+    }
+
+    /// Parses one name (see [`StrategyKind::name`]).
+    pub fn parse(s: &str) -> Result<StrategyKind, String> {
+        if s == "baseline" {
+            return Ok(StrategyKind::Baseline);
+        }
+        parse_strategy(s)
+            .map(StrategyKind::Runtime)
+            .map_err(|_| format!("unknown strategy `{s}` (open-loop, tf, tfstarN, baseline)"))
+    }
+
+    /// Parses a comma-separated list; duplicates and an empty list are errors.
+    pub fn parse_list(s: &str) -> Result<Vec<StrategyKind>, String> {
+        let mut out: Vec<StrategyKind> = Vec::new();
+        for item in s.split(',').map(str::trim) {
+            let k = StrategyKind::parse(item)?;
+            if out.contains(&k) {
+                return Err(format!("strategy `{item}` given twice"));
+            }
+            out.push(k);
+        }
+        if out.is_empty() {
+            return Err("no strategies given".into());
+        }
+        Ok(out)
+    }
+}
+
+/// Why a simulation could not run: one line.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SimError(pub String);
+
+impl std::fmt::Display for SimError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SimError {}
+
+impl From<WeightsError> for SimError {
+    fn from(e: WeightsError) -> Self {
+        SimError(e.0)
+    }
+}
+
+/// One trial's draws.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trial {
+    /// Index within the run.
+    pub index: usize,
+    /// Environment.
+    pub env: Env,
+    /// Initial state.
+    pub x0: [f32; NX],
+    /// Plant disturbance of each step (added to the commanded control before clamping).
+    pub w: Vec<[f32; NU]>,
+    /// Seed of the controller's disturbance samples (TF*).
+    pub seed: u64,
+}
+
+/// How trials are drawn.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrialSpec {
+    /// How many.
+    pub trials: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// A fixed environment for every trial (e.g. the out-of-distribution `x_cov = 11`).
+    pub env: Option<Env>,
+    /// Whether the plant is disturbed (the bicycle's σ) or not.
+    pub disturbance: bool,
+}
+
+/// The random stream of trial `index` of a run with `seed`.
+fn trial_rng(seed: u64, index: usize) -> Rng {
+    Rng::new(
+        seed.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            .wrapping_add(index as u64),
+    )
+}
+
+/// Draws the trials of `spec` for a horizon of `steps`: per trial, in this order, the
+/// environment (drawn even when `spec.env` fixes it, so the initial states do not depend on
+/// that), the initial state, the disturbance `σ ⊙ N(0, I)` of each step (`a` then `δ`), and
+/// the controller seed.
+pub fn sample_trials(task: &Task, spec: &TrialSpec, steps: usize) -> Vec<Trial> {
+    let std = Dynamics::<NX, NU>::disturbance_std(&task.dynamics());
+    (0..spec.trials)
+        .map(|index| {
+            let mut rng = trial_rng(spec.seed, index);
+            let drawn = task.sample_env(&mut rng);
+            let env = spec.env.clone().unwrap_or(drawn);
+            let x0 = task.sample_x0(&mut rng);
+            let w = (0..steps)
+                .map(|_| {
+                    let a = std[0] * rng.gaussian();
+                    let d = std[1] * rng.gaussian();
+                    if spec.disturbance { [a, d] } else { [0.0; NU] }
+                })
+                .collect();
+            let seed = (u64::from(rng.next_u32()) << 32) | u64::from(rng.next_u32());
+            Trial {
+                index,
+                env,
+                x0,
+                w,
+                seed,
+            }
+        })
+        .collect()
+}
+
+/// One strategy's episode of one trial.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Run {
+    /// The strategy.
+    pub strategy: StrategyKind,
+    /// Exact robustness ρ(0) of the executed trajectory.
+    pub rho: f32,
+    /// Executed states `x_0 ..= x_T`.
+    pub states: Vec<[f32; NX]>,
+    /// Commanded controls `u_0 .. u_{T−1}` (before the disturbance).
+    pub controls: Vec<[f32; NU]>,
+    /// Wall-clock nanoseconds of each step call.
+    pub step_ns: Vec<u64>,
+    /// Steps that adapted (TF*: ≥ 1 gradient step; baseline: the optimiser ran).
+    pub adapted_steps: usize,
+    /// FNV-1a of the bits of `x_0, u_0, x_1, …, x_T`.
+    pub hash: u64,
+}
+
+/// A trial and its runs, in strategy order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrialResult {
+    /// The draws.
+    pub trial: Trial,
+    /// One run per strategy.
+    pub runs: Vec<Run>,
+}
+
+/// How to run trials.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunOptions {
+    /// Strategies, in order.
+    pub strategies: Vec<StrategyKind>,
+    /// Worker threads (1: every step timed on one otherwise idle core).
+    pub threads: usize,
+    /// Show a progress bar on stderr (when it is a terminal).
+    pub progress: bool,
+}
+
+/// Runs every strategy on every trial with the blob's controller.
+pub fn run_trials(
+    file: &TfwFile,
+    task: &Task,
+    trials: &[Trial],
+    opts: &RunOptions,
+) -> Result<Vec<TrialResult>, SimError> {
+    closed_loop::run(file, task, trials, opts)
+}
+
+/// Everything `tfstl simulate` reads.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimOptions {
+    /// The blob.
+    pub weights: PathBuf,
+    /// Task name or file (sampling ranges, rendering).
+    pub task: String,
+    /// Strategies.
+    pub strategies: Vec<StrategyKind>,
+    /// Trials.
+    pub trials: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Fixed `x_cov` (the coverage task's environment parameter).
+    pub x_cov: Option<f32>,
+    /// Worker threads.
+    pub threads: usize,
+    /// Progress bar.
+    pub progress: bool,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            weights: PathBuf::from(DEFAULT_WEIGHTS),
+            task: "coverage".into(),
+            strategies: ALL_STRATEGIES.to_vec(),
+            trials: DEFAULT_TRIALS,
+            seed: 0,
+            x_cov: None,
+            threads: 1,
+            progress: true,
+        }
+    }
+}
+
+/// A finished simulation.
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    /// The blob's path as given.
+    pub weights: String,
+    /// The model in words (hidden size, encoder).
+    pub model: String,
+    /// The blob's provenance source and seed.
+    pub provenance: String,
+    /// The task's name.
+    pub task: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Fixed environment, if any.
+    pub env: Option<Vec<f32>>,
+    /// Worker threads.
+    pub threads: usize,
+    /// Strategies, in order.
+    pub strategies: Vec<StrategyKind>,
+    /// Trials and runs.
+    pub results: Vec<TrialResult>,
+    /// Per-strategy statistics.
+    pub summary: Vec<StrategySummary>,
+    /// Wall-clock seconds of the whole run.
+    pub seconds: f64,
+}
+
+/// Resolves the default blob path: as given when it exists, else relative to this crate's
+/// repository (so `cargo run -- simulate` works from any directory of the checkout).
+pub fn resolve_weights(p: &Path) -> PathBuf {
+    if p.exists() || p.is_absolute() {
+        return p.to_path_buf();
+    }
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let alt = repo.join(p);
+    if alt.exists() { alt } else { p.to_path_buf() }
+}
+
+/// The environment of `task` with `x_cov` fixed.
+pub fn x_cov_env(task: &Task, x_cov: f32) -> Result<Env, SimError> {
+    let names = task.env_names();
+    if names.len() != 1 || names[0] != "x_cov" {
+        return Err(SimError(format!(
+            "--x-cov needs a task whose only environment parameter is x_cov (task `{}` has: {})",
+            task.name(),
+            names.join(", ")
+        )));
+    }
+    task.env(&[x_cov]).map_err(|e| SimError(e.to_string()))
+}
+
+/// Checks that the blob's task and `task` agree on what the environment is.
+pub fn check_task(file: &TfwFile, task: &Task) -> Result<(), SimError> {
+    let n = file.config.env_dim as usize;
+    if n != task.env_names().len() {
+        return Err(SimError(format!(
+            "the blob's spec reads {n} environment parameter(s), task `{}` has {}",
+            task.name(),
+            task.env_names().len()
+        )));
+    }
+    if file.config.horizon as usize != task.horizon() {
+        return Err(SimError(format!(
+            "the blob's horizon is {}, task `{}` has {}",
+            file.config.horizon,
+            task.name(),
+            task.horizon()
+        )));
+    }
+    Ok(())
+}
+
+/// Runs `tfstl simulate`.
+pub fn simulate(o: &SimOptions) -> Result<Simulation, SimError> {
+    if o.trials == 0 {
+        return Err(SimError("--trials must be at least 1".into()));
+    }
+    if o.threads == 0 {
+        return Err(SimError("--threads must be at least 1".into()));
+    }
+    let task = Task::load(&o.task).map_err(|e| SimError(e.to_string()))?;
+    let path = resolve_weights(&o.weights);
+    if !path.exists() && o.weights == Path::new(DEFAULT_WEIGHTS) {
+        return Err(SimError(format!(
+            "{DEFAULT_WEIGHTS} not found: run from the repository root, or pass --weights W.tfw (e.g. a blob from `tfstl train` or `tfstl init`)"
+        )));
+    }
+    let file = TfwFile::read(&path)?;
+    check_task(&file, &task)?;
+    let env = o.x_cov.map(|x| x_cov_env(&task, x)).transpose()?;
+    let spec = TrialSpec {
+        trials: o.trials,
+        seed: o.seed,
+        env,
+        disturbance: true,
+    };
+    let started = std::time::Instant::now();
+    let trials = sample_trials(&task, &spec, file.config.horizon as usize);
+    let results = run_trials(
+        &file,
+        &task,
+        &trials,
+        &RunOptions {
+            strategies: o.strategies.clone(),
+            threads: o.threads,
+            progress: o.progress,
+        },
+    )?;
+    let summary = stats::summarise(&o.strategies, &results);
+    Ok(Simulation {
+        weights: o.weights.display().to_string(),
+        model: format!(
+            "NH {}, encoder {}",
+            file.shape.nh,
+            file.shape.encoder.describe()
+        ),
+        provenance: format!("{} (seed {})", file.provenance.source, file.provenance.seed),
+        task: task.name().to_owned(),
+        seed: o.seed,
+        env: spec.env.map(|e| e.params().to_vec()),
+        threads: o.threads,
+        strategies: o.strategies.clone(),
+        results,
+        summary,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+impl Simulation {
+    /// The per-strategy table.
+    pub fn table(&self) -> Table {
+        stats::table(&self.summary)
+    }
+
+    /// The text `tfstl simulate` prints: a header line, the table, the run time.
+    pub fn text(&self) -> String {
+        let env = match &self.env {
+            Some(e) => format!(
+                "fixed environment {}",
+                e.iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            None => "random environments".into(),
+        };
+        format!(
+            "{} on task `{}`: {} ({})\n{} trials, {env}, initial states and plant disturbance from seed {}; step times on {} thread(s)\n\n{}\n{:.1} s\n",
+            self.weights,
+            self.task,
+            self.model,
+            self.provenance,
+            self.results.len(),
+            self.seed,
+            self.threads,
+            self.table().to_text(),
+            self.seconds
+        )
+    }
+
+    /// The JSON report. Timing lives only under keys named `timing` (and `seconds`), so two
+    /// runs with one seed give equal JSON once those are removed.
+    pub fn to_json(&self) -> serde_json::Value {
+        use serde_json::json;
+        let trials: Vec<serde_json::Value> = self
+            .results
+            .iter()
+            .map(|r| {
+                json!({
+                    "index": r.trial.index,
+                    "env": r.trial.env.params(),
+                    "x0": r.trial.x0,
+                    "seed": r.trial.seed,
+                    "runs": r.runs.iter().map(|run| json!({
+                        "strategy": run.strategy.name(),
+                        "rho": run.rho,
+                        "success": run.rho > 0.0,
+                        "adapted_steps": run.adapted_steps,
+                        "hash": format!("{:016x}", run.hash),
+                        "timing": stats::timing(&run.step_ns),
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        json!({
+            "weights": self.weights,
+            "model": self.model,
+            "provenance": self.provenance,
+            "task": self.task,
+            "seed": self.seed,
+            "env": self.env,
+            "trials": self.results.len(),
+            "threads": self.threads,
+            "summary": self.summary,
+            "results": trials,
+            "seconds": self.seconds,
+        })
+    }
+}
