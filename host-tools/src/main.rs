@@ -12,6 +12,7 @@ use tfstl_tools::Outcome;
 use tfstl_tools::demos::{self, GenerateOptions};
 use tfstl_tools::spec_cmd::{self, EvalOptions, SpecInput};
 use tfstl_tools::task::Task;
+use tfstl_tools::train;
 
 /// Exit status for errors (bad input, unreadable files, internal errors).
 const EXIT_ERROR: u8 = 2;
@@ -32,6 +33,8 @@ enum Command {
     /// Expert demonstrations: generate human-like runs, import recorded ones, plot them.
     #[command(subcommand)]
     Demos(DemosCommand),
+    /// Train a controller (Algorithm 1): writes NAME.tfw, NAME.report.json, NAME.metrics.json.
+    Train(TrainArgs),
     /// Panics on purpose, so tests can check that the panic hook reports one line.
     #[command(hide = true)]
     InternalPanic,
@@ -162,6 +165,28 @@ struct PlotArgs {
     out: PathBuf,
 }
 
+#[derive(Args)]
+struct TrainArgs {
+    /// Training config (TOML); NAME is its file stem.
+    #[arg(long, value_name = "FILE")]
+    config: PathBuf,
+    /// Worker threads (default: every core); results do not depend on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
+    /// Continue from OUT_DIR/NAME.ckpt.
+    #[arg(long)]
+    resume: bool,
+    /// Output folder (default: the config file's folder).
+    #[arg(short = 'o', long = "out", value_name = "OUT_DIR")]
+    out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Stop once this many epochs are done, keeping the checkpoint (for testing --resume).
+    #[arg(long, value_name = "EPOCHS", hide = true)]
+    stop_after: Option<usize>,
+}
+
 fn demos_cmd(c: DemosCommand, out: &mut dyn Write) -> Result<Outcome> {
     Ok(match c {
         DemosCommand::Generate(a) => {
@@ -203,6 +228,17 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
             spec_cmd::eval(&a.spec.input(), &a.signals, &opts, out)?
         }
         Command::Demos(c) => demos_cmd(c, out)?,
+        Command::Train(a) => {
+            let opts = train::TrainOptions {
+                config: a.config,
+                out_dir: a.out,
+                threads: a.threads.map(usize::from),
+                resume: a.resume,
+                stop_after: a.stop_after,
+                progress: !a.quiet,
+            };
+            train::train(&opts, out)?
+        }
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
 }

@@ -86,21 +86,7 @@ fn region_colour(task: &Task, i: usize) -> RGBColor {
 
 /// Draws `demos` of `task` as small multiples into the PNG file `out`.
 pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
-    if demos.is_empty() {
-        return Err(DemoError::Plot("no demonstrations to draw".into()));
-    }
-    font()?;
     let n = demos.len();
-    let cols = n.min(COLS);
-    let rows = n.div_ceil(cols);
-    let title_h = 44u32;
-    let size = (
-        cols as u32 * PANEL,
-        rows as u32 * (PANEL + CAPTION) + title_h,
-    );
-    let root = BitMapBackend::new(out, size).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let (top, body) = root.split_vertically(title_h);
     let (lo, hi) = task.env_range();
     let title = format!(
         "{} demonstrations of task `{}` (environments drawn from [{}] .. [{}]); dots every {} s",
@@ -116,8 +102,28 @@ pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
             .join(", "),
         task.dynamics().dt
     );
+    plot_titled(task, demos, &title, out)
+}
+
+/// [`plot`] with the given title line (e.g. for closed-loop runs of a trained controller).
+pub fn plot_titled(task: &Task, demos: &[Demo], title: &str, out: &Path) -> Result<(), DemoError> {
+    if demos.is_empty() {
+        return Err(DemoError::Plot("no demonstrations to draw".into()));
+    }
+    font()?;
+    let n = demos.len();
+    let cols = n.min(COLS);
+    let rows = n.div_ceil(cols);
+    let title_h = 44u32;
+    let size = (
+        cols as u32 * PANEL,
+        rows as u32 * (PANEL + CAPTION) + title_h,
+    );
+    let root = BitMapBackend::new(out, size).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (top, body) = root.split_vertically(title_h);
     top.draw(&Text::new(
-        title,
+        title.to_owned(),
         (12, 12),
         (FAMILY, 20).into_font().color(&BLACK),
     ))
