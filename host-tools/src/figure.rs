@@ -178,7 +178,7 @@ pub fn legend(area: &Area<'_>, entries: &[(String, RGBColor)]) -> Result<(), Fig
             (FAMILY, 15).into_font().color(&BLACK),
         ))
         .map_err(err)?;
-        x += 40 + 9 * label.chars().count() as i32;
+        x += 52 + 10 * label.chars().count() as i32;
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ pub mod demos;
 pub mod figure;
 pub mod init;
 pub mod inspect;
+pub mod report;
 pub mod rollout_cmd;
 pub mod signal_csv;
 pub mod simulate;

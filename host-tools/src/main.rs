@@ -48,6 +48,8 @@ enum Command {
     /// Closed-loop evaluation: every strategy on random environments and initial states under
     /// disturbance; success rate, robustness and per-step compute time.
     Simulate(simulate_cli::SimulateArgs),
+    /// The paper's experiments (γ and K ablations, x_cov = 11, 100 trials): DIR/report.md + PNGs.
+    Report(report_cli::ReportArgs),
     /// Train a controller (Algorithm 1): writes NAME.tfw, NAME.report.json, NAME.metrics.json.
     Train(TrainArgs),
     /// Panics on purpose, so tests can check that the panic hook reports one line.
@@ -249,6 +251,7 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
         Command::Demos(c) => demos_cmd(c, out)?,
         Command::Init(a) => init_cli::run(a, out)?,
         Command::Simulate(a) => simulate_cli::run(a, out)?,
+        Command::Report(a) => report_cli::run(a, out)?,
         Command::Train(a) => {
             let opts = train::TrainOptions {
                 config: a.config,
@@ -425,6 +428,67 @@ mod simulate_cli {
             for p in &plots {
                 writeln!(out, "wrote {}", p.display())?;
             }
+        }
+        Ok(Outcome::Pass)
+    }
+}
+
+/// `tfstl report`.
+mod report_cli {
+    use anyhow::Result;
+    use clap::Args;
+    use std::io::Write;
+    use std::path::PathBuf;
+    use tfstl_tools::Outcome;
+    use tfstl_tools::report::{self, ABLATION_DIR, ReportOptions};
+
+    fn parse_positive(s: &str) -> Result<usize, String> {
+        match s.parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(format!("expected a whole number ≥ 1, found `{s}`")),
+        }
+    }
+
+    #[derive(Args)]
+    pub struct ReportArgs {
+        /// Output folder: report.md, the figures, and models/ for models trained by the run.
+        #[arg(short, long, value_name = "DIR")]
+        out: PathBuf,
+        /// Reduced run for CI: tiny ablation models trained in seconds, a few trials each.
+        #[arg(long)]
+        quick: bool,
+        /// Main controller of the x_cov = 11 and 100-trial experiments (default: the shipped
+        /// weights/coverage-h128-cnn.tfw; with --quick, the tiny γ = 1.4 model it trains).
+        #[arg(long, value_name = "W.tfw")]
+        weights: Option<PathBuf>,
+        /// Folder of trained ablation models (NAME.tfw + NAME.toml), read unless --quick.
+        #[arg(long, value_name = "DIR", default_value = ABLATION_DIR)]
+        ablation_dir: PathBuf,
+        /// Worker threads for training and untimed runs (default: every core).
+        #[arg(long, value_name = "N", value_parser = parse_positive)]
+        threads: Option<usize>,
+        /// Seed of every experiment's trials.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    }
+
+    pub fn run(a: ReportArgs, out: &mut dyn Write) -> Result<Outcome> {
+        let threads = a
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let opts = ReportOptions {
+            out: a.out,
+            quick: a.quick,
+            weights: a.weights,
+            ablation_dir: a.ablation_dir,
+            threads,
+            seed: a.seed,
+        };
+        let mut log = std::io::stderr();
+        let r = report::run(&opts, &mut log)?;
+        writeln!(out, "wrote {} ({:.1} s)", r.markdown.display(), r.seconds)?;
+        for f in &r.figures {
+            writeln!(out, "wrote {}", f.display())?;
         }
         Ok(Outcome::Pass)
     }

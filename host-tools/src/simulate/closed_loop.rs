@@ -8,6 +8,7 @@ use crate::tfw::dispatch::{
     CNN_C, CNN_C1, CNN_K, HorizonVisitor, ModelVisitor, dispatch, with_horizon,
 };
 use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, TfwFile};
+use cpu_time::ThreadTime;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -241,11 +242,38 @@ struct Episode<'m, 'a, E, const NH: usize, const NE: usize> {
     signals: SignalSet<HOST_NS>,
 }
 
+/// Wall-clock and thread-CPU time around one step call.
+struct Clock {
+    cpu: Option<ThreadTime>,
+    wall: Instant,
+}
+
+impl Clock {
+    fn start() -> Clock {
+        let cpu = ThreadTime::try_now().ok();
+        Clock {
+            cpu,
+            wall: Instant::now(),
+        }
+    }
+
+    /// `(wall, cpu)` nanoseconds (cpu 0 where the platform has no thread clock).
+    fn stop(self) -> (u64, u64) {
+        let wall = self.wall.elapsed().as_nanos() as u64;
+        let cpu = self
+            .cpu
+            .and_then(|c| c.try_elapsed().ok())
+            .map_or(0, |d| d.as_nanos() as u64);
+        (wall, cpu)
+    }
+}
+
 /// Records one episode: states, controls, step times, hash.
 struct Recorder {
     states: Vec<[f32; NX]>,
     controls: Vec<[f32; NU]>,
     step_ns: Vec<u64>,
+    step_cpu_ns: Vec<u64>,
     adapted: usize,
     hash: Fnv1a,
 }
@@ -260,16 +288,18 @@ impl Recorder {
             states,
             controls: Vec::with_capacity(steps),
             step_ns: Vec::with_capacity(steps),
+            step_cpu_ns: Vec::with_capacity(steps),
             adapted: 0,
             hash,
         }
     }
 
-    fn record(&mut self, u: [f32; NU], ns: u64, adapted: bool, next: [f32; NX]) {
+    fn record(&mut self, u: [f32; NU], (ns, cpu): (u64, u64), adapted: bool, next: [f32; NX]) {
         self.hash.f32s(&u);
         self.hash.f32s(&next);
         self.controls.push(u);
         self.step_ns.push(ns);
+        self.step_cpu_ns.push(cpu);
         self.adapted += usize::from(adapted);
         self.states.push(next);
     }
@@ -324,6 +354,7 @@ impl<'m, 'a, E: EnvEncoder<NE>, const NH: usize, const NE: usize> Episode<'m, 'a
             states: r.states,
             controls: r.controls,
             step_ns: r.step_ns,
+            step_cpu_ns: r.step_cpu_ns,
             adapted_steps: r.adapted,
             hash: r.hash.finish(),
         })
@@ -339,9 +370,9 @@ impl<'m, 'a, E: EnvEncoder<NE>, const NH: usize, const NE: usize> Episode<'m, 'a
         let mut rec = Recorder::new(self.trial.x0, T);
         let mut x = self.trial.x0;
         for t in 0..T {
-            let t0 = Instant::now();
+            let clock = Clock::start();
             let step = ctl.step(&mut st, &x);
-            let ns = t0.elapsed().as_nanos() as u64;
+            let ns = clock.stop();
             let (u, report) = step.map_err(|e| format!("step {t}: {e}"))?;
             x = bike.step(&x, &bike.actuate(&u, &self.trial.w[t]));
             let adapted = report.adapt.is_some_and(|a| a.steps > 0);
@@ -367,9 +398,9 @@ impl<'m, 'a, E: EnvEncoder<NE>, const NH: usize, const NE: usize> Episode<'m, 'a
         let mut rec = Recorder::new(self.trial.x0, T);
         let mut x = self.trial.x0;
         for t in 0..T {
-            let t0 = Instant::now();
+            let clock = Clock::start();
             let step = b.step(&mut st, &x);
-            let ns = t0.elapsed().as_nanos() as u64;
+            let ns = clock.stop();
             let (u, report) = step.map_err(|e| format!("step {t}: {e}"))?;
             x = bike.step(&x, &bike.actuate(&u, &self.trial.w[t]));
             rec.record(u, ns, report.iterations > 0, x);

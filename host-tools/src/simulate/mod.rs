@@ -6,8 +6,10 @@
 //! run's seed ([`sample_trials`]); every strategy of a trial sees exactly these. Per strategy
 //! the run records the executed trajectory, its exact robustness ρ (success is ρ > 0), how
 //! many steps adapted (TF*: took at least one gradient step; baseline: ran the optimiser) and
-//! the wall-clock time of every control step, measured around the strategy's `step` call
-//! alone (the plant and the bookkeeping are outside it). The same seed gives the same
+//! the time of every control step, measured around the strategy's `step` call alone (the plant
+//! and the bookkeeping are outside it), as wall-clock time and as the CPU time of the calling
+//! thread (which leaves out time spent waiting for a core on a busy machine). The same seed
+//! gives the same
 //! trajectories and table, whatever `--threads` (timings aside).
 //!
 //! Default controller: `weights/coverage-h128-cnn.tfw`, the paper-size model (LSTM 128, CNN
@@ -20,7 +22,7 @@ pub mod lbfgs;
 pub mod plot;
 pub mod stats;
 
-pub use stats::{StrategySummary, TimingSummary};
+pub use stats::{StrategySummary, Timing, TimingSummary};
 
 use crate::rollout_cmd::parse_strategy;
 use crate::table::Table;
@@ -201,6 +203,9 @@ pub struct Run {
     pub controls: Vec<[f32; NU]>,
     /// Wall-clock nanoseconds of each step call.
     pub step_ns: Vec<u64>,
+    /// CPU time of the calling thread during each step call, in nanoseconds (what the step
+    /// computed, without the time the thread waited for a core).
+    pub step_cpu_ns: Vec<u64>,
     /// Steps that adapted (TF*: ≥ 1 gradient step; baseline: the optimiser ran).
     pub adapted_steps: usize,
     /// FNV-1a of the bits of `x_0, u_0, x_1, …, x_T`.
@@ -452,7 +457,10 @@ impl Simulation {
                         "success": run.rho > 0.0,
                         "adapted_steps": run.adapted_steps,
                         "hash": format!("{:016x}", run.hash),
-                        "timing": stats::timing(&run.step_ns),
+                        "timing": stats::Timing {
+                            wall: stats::timing(&run.step_ns),
+                            cpu: stats::timing(&run.step_cpu_ns),
+                        },
                     })).collect::<Vec<_>>(),
                 })
             })

@@ -72,20 +72,25 @@ pub fn rho_groups(results: &[TrialResult], strategies: &[StrategyKind]) -> Vec<(
         .collect()
 }
 
-/// Step times (ms) per strategy.
+/// Step times (ms) per strategy: the stepping thread's CPU time (`cpu`) or wall-clock time.
 pub fn time_groups(
     results: &[TrialResult],
     strategies: &[StrategyKind],
+    cpu: bool,
 ) -> Vec<(String, Vec<f64>)> {
     strategies
         .iter()
         .map(|&s| {
             (
                 s.name(),
-                stats::step_ns(results, s)
-                    .into_iter()
-                    .map(|n| n as f64 * 1e-6)
-                    .collect(),
+                if cpu {
+                    stats::step_cpu_ns(results, s)
+                } else {
+                    stats::step_ns(results, s)
+                }
+                .into_iter()
+                .map(|n| n as f64 * 1e-6)
+                .collect(),
             )
         })
         .collect()
@@ -121,12 +126,15 @@ pub fn write_plots(sim: &Simulation, task: &Task, dir: &Path) -> Result<Vec<Path
     figure::png(&times, (900, 560), |root| {
         let body = figure::titled(
             root,
-            &format!("compute time per control step ({} thread(s))", sim.threads),
+            &format!(
+                "compute time per control step: CPU time of the stepping thread ({} thread(s))",
+                sim.threads
+            ),
         )?;
         figure::ecdf(
             &body,
-            "ms per step",
-            &time_groups(&sim.results, &sim.strategies),
+            "CPU ms per step",
+            &time_groups(&sim.results, &sim.strategies, true),
         )
     })?;
     Ok(vec![traj, rho, times])

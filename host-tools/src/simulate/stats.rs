@@ -44,6 +44,15 @@ pub struct TimingSummary {
     pub mean_ms: f64,
 }
 
+/// Wall-clock and thread-CPU step times.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Timing {
+    /// Wall-clock.
+    pub wall: TimingSummary,
+    /// CPU time of the stepping thread.
+    pub cpu: TimingSummary,
+}
+
 /// Timing statistics of step durations in nanoseconds.
 pub fn timing(ns: &[u64]) -> TimingSummary {
     let ms = sorted(ns.iter().map(|&n| n as f64 * 1e-6));
@@ -82,7 +91,7 @@ pub struct StrategySummary {
     /// Steps run, over all trials.
     pub steps: usize,
     /// Step times.
-    pub timing: TimingSummary,
+    pub timing: Timing,
 }
 
 /// The robustness values of strategy `s`, in trial order.
@@ -94,12 +103,21 @@ pub fn rhos(results: &[TrialResult], s: StrategyKind) -> Vec<f32> {
         .collect()
 }
 
-/// Every step duration (ns) of strategy `s`.
+/// Every step's wall-clock duration (ns) of strategy `s`.
 pub fn step_ns(results: &[TrialResult], s: StrategyKind) -> Vec<u64> {
     results
         .iter()
         .filter_map(|r| r.runs.iter().find(|run| run.strategy == s))
         .flat_map(|run| run.step_ns.iter().copied())
+        .collect()
+}
+
+/// Every step's thread CPU time (ns) of strategy `s`.
+pub fn step_cpu_ns(results: &[TrialResult], s: StrategyKind) -> Vec<u64> {
+    results
+        .iter()
+        .filter_map(|r| r.runs.iter().find(|run| run.strategy == s))
+        .flat_map(|run| run.step_cpu_ns.iter().copied())
         .collect()
 }
 
@@ -133,7 +151,10 @@ pub fn summarise(strategies: &[StrategyKind], results: &[TrialResult]) -> Vec<St
                 min_rho: rho.first().copied().unwrap_or(f64::NAN),
                 adapted_steps: runs.iter().map(|r| r.adapted_steps).sum(),
                 steps: runs.iter().map(|r| r.step_ns.len()).sum(),
-                timing: timing(&step_ns(results, s)),
+                timing: Timing {
+                    wall: timing(&step_ns(results, s)),
+                    cpu: timing(&step_cpu_ns(results, s)),
+                },
             }
         })
         .collect()
@@ -158,9 +179,10 @@ pub fn table(summary: &[StrategySummary]) -> Table {
         "mean ρ",
         "median ρ",
         "min ρ",
-        "step median ms",
-        "p99 ms",
-        "max ms",
+        "wall median ms",
+        "wall p99 ms",
+        "wall max ms",
+        "CPU p99 ms",
         "adapted steps",
     ]);
     for s in summary {
@@ -175,9 +197,10 @@ pub fn table(summary: &[StrategySummary]) -> Table {
             format!("{:.3}", s.mean_rho),
             format!("{:.3}", s.median_rho),
             format!("{:.3}", s.min_rho),
-            ms(s.timing.median_ms),
-            ms(s.timing.p99_ms),
-            ms(s.timing.max_ms),
+            ms(s.timing.wall.median_ms),
+            ms(s.timing.wall.p99_ms),
+            ms(s.timing.wall.max_ms),
+            ms(s.timing.cpu.p99_ms),
             format!("{}/{}", s.adapted_steps, s.steps),
         ]);
     }

@@ -1,0 +1,225 @@
+//! The ablation models: read from `weights/ablation/NAME.tfw` (with `NAME.toml`, the training
+//! config, beside it) when present, otherwise trained by [`train_model`] — the one place the
+//! report calls the training library.
+//!
+//! The ablations use the NH = 32 MLP-encoder architecture (code 16): the paper-size model
+//! (NH 128, CNN over 480 × 480 images) takes too long to train ten times on the two cores this
+//! project's reports are made on. The training recipe is the shipped one (`tfstl train`'s
+//! defaults, the paper's hyper-parameters) with only γ and K changed; `--quick` shrinks it to
+//! a few epochs on a handful of samples so CI can exercise the whole path in seconds.
+
+use super::ReportError;
+use crate::train::config::TrainConfig;
+use crate::train::schedule::Schedule;
+use crate::train::{TrainOptions, train};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The γ values of the paper's ablation.
+pub const GAMMAS: [f32; 5] = [0.0, 0.35, 0.7, 1.4, 2.8];
+/// The γ of the K ablation (and of the shipped models).
+pub const GAMMA_DEFAULT: f32 = 1.4;
+/// The adversarial rounds of the K ablation.
+pub const ROUNDS: [usize; 6] = [0, 1, 2, 3, 4, 5];
+/// Adversarial rounds of the γ ablation (the recipe's default).
+pub const ROUNDS_DEFAULT: usize = 5;
+
+/// One ablation model to obtain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AblationSpec {
+    /// Final imitation weight γ.
+    pub gamma: f32,
+    /// Adversarial rounds K.
+    pub rounds: usize,
+}
+
+impl AblationSpec {
+    /// File stem, e.g. `gamma1.40-k5`.
+    pub fn name(&self) -> String {
+        format!("gamma{:.2}-k{}", self.gamma, self.rounds)
+    }
+}
+
+/// Where a model came from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Origin {
+    /// Read from the shipped folder.
+    Shipped,
+    /// Trained by this report, taking this many seconds.
+    Trained(f64),
+}
+
+/// An ablation model ready to evaluate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AblationModel {
+    /// What it is.
+    pub spec: AblationSpec,
+    /// The blob.
+    pub blob: PathBuf,
+    /// Its training config.
+    pub config: PathBuf,
+    /// Where it came from.
+    pub origin: Origin,
+}
+
+/// The shipped training recipe (`tfstl train` defaults) at NH 32, MLP code 16, with `spec`'s γ
+/// and K; `quick`: a tiny version (8 demos, 16 samples, 4 + K epochs).
+///
+/// γ sets the imitation weight's whole annealing in proportion to the recipe's γ = 1.4
+/// (start 14 → end 1.4 in the full phase, 0.93 in the rounds), so γ = 0 is pure STL training.
+pub fn recipe(spec: &AblationSpec, quick: bool, seed: u64) -> Result<TrainConfig, ReportError> {
+    let base = if quick {
+        r#"
+[model]
+encoder = "mlp"
+nh = 32
+code = 16
+[demos]
+generate = 8
+[data]
+envs = 4
+per_env = 4
+batch = 8
+valid_envs = 4
+valid_per_env = 2
+[schedule]
+full_epochs = 4
+round_epochs = 1
+[adversarial]
+n_adv = 8
+envs = 4
+per_env = 8
+passes = 1
+[eval]
+episodes = 0
+"#
+    } else {
+        r#"
+[model]
+encoder = "mlp"
+nh = 32
+code = 16
+[demos]
+generate = 32
+[eval]
+episodes = 0
+"#
+    };
+    let mut cfg = TrainConfig::from_toml(base, "built-in ablation recipe")
+        .map_err(|e| ReportError(format!("ablation recipe: {e}")))?;
+    let k = spec.gamma / GAMMA_DEFAULT;
+    let l = &mut cfg.loss;
+    l.gamma = Schedule {
+        start: l.gamma.start * k,
+        end: l.gamma.end * k,
+        ..l.gamma
+    };
+    l.gamma_adv = Schedule {
+        start: l.gamma_adv.start * k,
+        end: l.gamma_adv.end * k,
+        ..l.gamma_adv
+    };
+    cfg.schedule.rounds = spec.rounds;
+    cfg.seed = seed;
+    cfg.created = "tfstl report".into();
+    Ok(cfg)
+}
+
+/// Trains the model of `spec` into `dir` (`NAME.toml`, `NAME.tfw` and the trainer's reports);
+/// returns the blob's path and the training time in seconds.
+pub fn train_model(
+    spec: &AblationSpec,
+    quick: bool,
+    dir: &Path,
+    threads: usize,
+) -> Result<(PathBuf, f64), ReportError> {
+    let name = spec.name();
+    let cfg = recipe(spec, quick, 1)?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| ReportError(format!("{}: cannot create: {e}", dir.display())))?;
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, cfg.to_toml())
+        .map_err(|e| ReportError(format!("{}: {e}", path.display())))?;
+    let t = Instant::now();
+    let mut sink = Vec::new();
+    train(
+        &TrainOptions {
+            config: path,
+            out_dir: Some(dir.to_path_buf()),
+            threads: Some(threads.max(1)),
+            resume: false,
+            stop_after: None,
+            progress: false,
+        },
+        &mut sink,
+    )
+    .map_err(|e| ReportError(format!("training {name}: {e}")))?;
+    Ok((dir.join(format!("{name}.tfw")), t.elapsed().as_secs_f64()))
+}
+
+/// The model of `spec`: `shipped/NAME.tfw` (with `NAME.toml`) when both exist and `quick` is
+/// off, else trained into `work`.
+pub fn obtain(
+    spec: &AblationSpec,
+    quick: bool,
+    shipped: &Path,
+    work: &Path,
+    threads: usize,
+) -> Result<AblationModel, ReportError> {
+    let name = spec.name();
+    let (blob, config) = (
+        shipped.join(format!("{name}.tfw")),
+        shipped.join(format!("{name}.toml")),
+    );
+    if !quick && blob.exists() && config.exists() {
+        return Ok(AblationModel {
+            spec: *spec,
+            blob,
+            config,
+            origin: Origin::Shipped,
+        });
+    }
+    let (blob, secs) = train_model(spec, quick, work, threads)?;
+    Ok(AblationModel {
+        spec: *spec,
+        blob,
+        config: work.join(format!("{name}.toml")),
+        origin: Origin::Trained(secs),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recipes_scale_gamma_and_set_rounds() {
+        let base = recipe(
+            &AblationSpec {
+                gamma: GAMMA_DEFAULT,
+                rounds: 5,
+            },
+            false,
+            1,
+        )
+        .unwrap();
+        let zero = recipe(
+            &AblationSpec {
+                gamma: 0.0,
+                rounds: 2,
+            },
+            false,
+            1,
+        )
+        .unwrap();
+        assert_eq!(base.loss.gamma.end, 1.4);
+        assert_eq!(base.loss.gamma.start, 14.0);
+        assert_eq!(zero.loss.gamma.start, 0.0);
+        assert_eq!(zero.loss.gamma_adv.end, 0.0);
+        assert_eq!(zero.schedule.rounds, 2);
+        assert_eq!((base.model.nh, base.model.code), (32, 16));
+        // The text form trains the same thing.
+        let again = TrainConfig::from_toml(&zero.to_toml(), "x").unwrap();
+        assert_eq!(again, zero);
+    }
+}
