@@ -175,6 +175,7 @@ pub fn num(v: f64) -> String {
 /// Runs the whole report; progress lines go to `log`.
 pub fn run(o: &ReportOptions, log: &mut dyn Write) -> Result<ReportSummary, ReportError> {
     let started = Instant::now();
+    let load_start = crate::train::report::load_average();
     let sizes = Sizes::new(o.quick);
     let task = Task::coverage();
     std::fs::create_dir_all(&o.out)
@@ -236,7 +237,8 @@ pub fn run(o: &ReportOptions, log: &mut dyn Write) -> Result<ReportSummary, Repo
     );
     sections.push(trials::section(&task, &main, &sizes, o)?);
     let seconds = started.elapsed().as_secs_f64();
-    let md = markdown(o, &main, &models, &sections, seconds);
+    let load = [load_start, crate::train::report::load_average()];
+    let md = markdown(o, &main, &models, &sections, seconds, load);
     let path = o.out.join("report.md");
     std::fs::write(&path, md).map_err(|e| ReportError(format!("{}: {e}", path.display())))?;
     Ok(ReportSummary {
@@ -252,6 +254,7 @@ fn markdown(
     models: &[models::AblationModel],
     sections: &[Section],
     seconds: f64,
+    load: [Option<[f64; 3]>; 2],
 ) -> String {
     use crate::table::Table;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -268,6 +271,12 @@ fn markdown(
         seconds,
         o.threads
     ));
+    if let [Some(a), Some(b)] = load {
+        s.push_str(&format!(
+            "Load average (1 min) {:.1} at the start, {:.1} at the end: on a busy machine the wall-clock step times include waiting for a core, the thread CPU times do not.\n\n",
+            a[0], b[0]
+        ));
+    }
     if o.quick {
         s.push_str("**Quick mode**: tiny ablation models trained for a few epochs on a handful of samples, and a few trials per experiment. It exercises the pipeline; its numbers say nothing about the method.\n\n");
     }

@@ -4,9 +4,10 @@
 //!
 //! The ablations use the NH = 32 MLP-encoder architecture (code 16): the paper-size model
 //! (NH 128, CNN over 480 × 480 images) takes too long to train ten times on the two cores this
-//! project's reports are made on. The training recipe is the shipped one (`tfstl train`'s
-//! defaults, the paper's hyper-parameters) with only γ and K changed; `--quick` shrinks it to
-//! a few epochs on a handful of samples so CI can exercise the whole path in seconds.
+//! project's reports are made on. The training recipe is the shipped NH = 32 model's
+//! ([`SHIPPED_RECIPE`], when present; otherwise `tfstl train`'s defaults, the paper's
+//! hyper-parameters) with only γ and K changed; `--quick` shrinks it to a few epochs on a
+//! handful of samples so CI can exercise the whole path in seconds.
 
 use super::ReportError;
 use crate::train::config::TrainConfig;
@@ -23,6 +24,9 @@ pub const GAMMA_DEFAULT: f32 = 1.4;
 pub const ROUNDS: [usize; 6] = [0, 1, 2, 3, 4, 5];
 /// Adversarial rounds of the γ ablation (the recipe's default).
 pub const ROUNDS_DEFAULT: usize = 5;
+/// The training config of the shipped NH = 32 model, relative to the repository root: the
+/// base of the full ablation recipe when it exists.
+pub const SHIPPED_RECIPE: &str = "weights/coverage-h32.toml";
 
 /// One ablation model to obtain.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,12 +66,32 @@ pub struct AblationModel {
     pub origin: Origin,
 }
 
-/// The shipped training recipe (`tfstl train` defaults) at NH 32, MLP code 16, with `spec`'s γ
-/// and K; `quick`: a tiny version (8 demos, 16 samples, 4 + K epochs).
+/// The training recipe with `spec`'s γ and K: `base` (a config file: the shipped model's, its
+/// seed kept), or `tfstl train`'s defaults at NH 32, MLP code 16 with 32 generated
+/// demonstrations and seed `seed`; `quick`: a tiny version (8 demos, 16 samples, 4 + K epochs).
 ///
-/// γ sets the imitation weight's whole annealing in proportion to the recipe's γ = 1.4
-/// (start 14 → end 1.4 in the full phase, 0.93 in the rounds), so γ = 0 is pure STL training.
-pub fn recipe(spec: &AblationSpec, quick: bool, seed: u64) -> Result<TrainConfig, ReportError> {
+/// γ scales the imitation weight's whole annealing by `γ / γ_base` (`γ_base` the recipe's
+/// final full-phase weight, 1.4 by default: start 14 → end 1.4, 0.93 in the rounds), so the
+/// recipe's own γ trains the recipe unchanged and γ = 0 is pure STL training.
+pub fn recipe(
+    spec: &AblationSpec,
+    quick: bool,
+    seed: u64,
+    base: Option<&Path>,
+) -> Result<TrainConfig, ReportError> {
+    if let (false, Some(path)) = (quick, base) {
+        let mut cfg = TrainConfig::from_path(path)
+            .map_err(|e| ReportError(format!("ablation recipe: {e}")))?;
+        // Paths in the config are relative to its folder; the copy is written elsewhere.
+        let dir = path.parent().unwrap_or(Path::new("."));
+        if let Some(d) = cfg.demos.dir.as_mut().filter(|d| d.is_relative()) {
+            *d = dir.join(&*d);
+        }
+        if cfg.task.ends_with(".toml") && Path::new(&cfg.task).is_relative() {
+            cfg.task = dir.join(&cfg.task).display().to_string();
+        }
+        return Ok(adjust(cfg, spec));
+    }
     let base = if quick {
         r#"
 [model]
@@ -105,9 +129,21 @@ generate = 32
 episodes = 0
 "#
     };
-    let mut cfg = TrainConfig::from_toml(base, "built-in ablation recipe")
+    let cfg = TrainConfig::from_toml(base, "built-in ablation recipe")
         .map_err(|e| ReportError(format!("ablation recipe: {e}")))?;
-    let k = spec.gamma / GAMMA_DEFAULT;
+    let mut cfg = adjust(cfg, spec);
+    cfg.seed = seed;
+    Ok(cfg)
+}
+
+fn adjust(mut cfg: TrainConfig, spec: &AblationSpec) -> TrainConfig {
+    let base = cfg.loss.gamma.end;
+    let k = if base > 0.0 {
+        spec.gamma / base
+    } else {
+        0.0
+    };
+    cfg.eval.episodes = 0;
     let l = &mut cfg.loss;
     l.gamma = Schedule {
         start: l.gamma.start * k,
@@ -120,9 +156,8 @@ episodes = 0
         ..l.gamma_adv
     };
     cfg.schedule.rounds = spec.rounds;
-    cfg.seed = seed;
     cfg.created = "tfstl report".into();
-    Ok(cfg)
+    cfg
 }
 
 /// Trains the model of `spec` into `dir` (`NAME.toml`, `NAME.tfw` and the trainer's reports);
@@ -134,7 +169,8 @@ pub fn train_model(
     threads: usize,
 ) -> Result<(PathBuf, f64), ReportError> {
     let name = spec.name();
-    let cfg = recipe(spec, quick, 1)?;
+    let shipped = crate::simulate::resolve_weights(Path::new(SHIPPED_RECIPE));
+    let cfg = recipe(spec, quick, 1, shipped.exists().then_some(shipped.as_path()))?;
     std::fs::create_dir_all(dir)
         .map_err(|e| ReportError(format!("{}: cannot create: {e}", dir.display())))?;
     let path = dir.join(format!("{name}.toml"));
@@ -201,6 +237,7 @@ mod tests {
             },
             false,
             1,
+            None,
         )
         .unwrap();
         let zero = recipe(
@@ -210,6 +247,7 @@ mod tests {
             },
             false,
             1,
+            None,
         )
         .unwrap();
         assert_eq!(base.loss.gamma.end, 1.4);
