@@ -182,6 +182,10 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Skip training: evaluate OUT_DIR/NAME.tfw under the config's [adapt] and [eval]
+    /// (rewriting the blob's adaptation defaults); write metrics and PNG.
+    #[arg(long, conflicts_with = "resume")]
+    eval_only: bool,
     /// Stop once this many epochs are done, keeping the checkpoint (for testing --resume).
     #[arg(long, value_name = "EPOCHS", hide = true)]
     stop_after: Option<usize>,
@@ -236,6 +240,7 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
                 resume: a.resume,
                 stop_after: a.stop_after,
                 progress: !a.quiet,
+                eval_only: a.eval_only,
             };
             train::train(&opts, out)?
         }

@@ -121,3 +121,144 @@ fn every_parameter_gradient_matches_finite_differences() {
     }
     assert_eq!(checked, p.num_params());
 }
+
+/// The batch loss of `tfstl train` — two environments with two STL samples each and one
+/// demonstration with scheduled sampling, through the paper's CNN on 4 × 64 × 64 rendered
+/// images, the chunked parallel reduction and the weights `1/B` and `γ/D` — against central
+/// differences of every trainable scalar (the BatchNorm running statistics must get none).
+mod batch {
+    use super::{ATOL, BETA, GAMMA, GAMMA_IMIT, H, RTOL};
+    use tfstl::nn::ParamSet;
+    use tfstl::rng::Rng;
+    use tfstl_tools::demos;
+    use tfstl_tools::task::{Env, Task};
+    use tfstl_tools::train::arch::{CnnEnc, TrainEncoder};
+    use tfstl_tools::train::batch::{self, Buffers, EnvData, EnvJobs, Job, Weights};
+    use tfstl_tools::train::config::AdaptSection;
+    use tfstl_tools::train::trainer::{Params, disturbance, zeros};
+    use tfstl_tools::train::{init, run};
+
+    type E = CnnEnc<64, 17, 4, 2>;
+    const NH: usize = 4;
+    const NE: usize = 4;
+    /// Central differences whose one-sided halves disagree by more than this straddle a kink
+    /// (max-pool choice, ReLU, clamp) and are not compared; at most [`MAX_KINKS`] of them.
+    const KINK: f64 = 0.05;
+    const MAX_KINKS: f64 = 0.01;
+
+    struct Case {
+        task: Task,
+        demos: demos::DemoSet,
+        envs: Vec<EnvData<<E as TrainEncoder<NE>>::Input>>,
+        jobs: Vec<Vec<Job>>,
+    }
+
+    fn case() -> Case {
+        let task = Task::coverage();
+        let dir =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/demos/coverage");
+        let mut demos = demos::load(&dir, &task).unwrap();
+        demos.demos.truncate(1);
+        let mut rng = Rng::new(11);
+        let std = task.dynamics().disturbance_std;
+        let data = |env: &Env| EnvData {
+            input: <E as TrainEncoder<NE>>::input(&task, env).unwrap(),
+            signals: task.signals(env).unwrap(),
+        };
+        let mut envs = Vec::new();
+        let mut jobs = Vec::new();
+        for x_cov in [3.0, 7.5] {
+            envs.push(data(&Env::new(vec![x_cov])));
+            jobs.push(
+                (0..2)
+                    .map(|_| Job::Stl {
+                        x0: task.sample_x0(&mut rng),
+                        w: disturbance(&mut rng, std),
+                    })
+                    .collect(),
+            );
+        }
+        envs.push(data(&demos.demos[0].env));
+        jobs.push(vec![Job::Imitation {
+            demo: 0,
+            forced: (0..55).map(|k| k % 4 == 1).collect(),
+        }]);
+        Case {
+            task,
+            demos,
+            envs,
+            jobs,
+        }
+    }
+
+    fn loss(p: &Params<E, NH, NE>, c: &Case, grad: &mut Params<E, NH, NE>) -> f64 {
+        let config = run::model_config(&c.task, &c.demos.stats, &AdaptSection::default()).unwrap();
+        let envs: Vec<EnvJobs<'_, _>> = c
+            .envs
+            .iter()
+            .zip(&c.jobs)
+            .map(|(env, jobs)| EnvJobs {
+                env,
+                jobs: jobs.clone(),
+            })
+            .collect();
+        let w = Weights {
+            stl: 0.25,
+            imitation: GAMMA,
+            beta: BETA,
+            gamma_imit: GAMMA_IMIT,
+        };
+        let mut bufs = Buffers::<E, NH, NE>::default();
+        let (stats, _) =
+            batch::gradient::<E, NH, NE>(p, &config, &envs, &c.demos.demos, &w, &mut bufs, grad)
+                .unwrap();
+        assert_eq!((stats.n_stl, stats.n_imitation), (4, 1));
+        stats.loss
+    }
+
+    #[test]
+    fn batch_gradient_through_the_cnn_matches_finite_differences() {
+        let c = case();
+        let mut p = zeros::<E, NH, NE>();
+        init::pytorch_default(&mut *p, &mut Rng::new(5));
+        let mut g = zeros::<E, NH, NE>();
+        let l0 = loss(&p, &c, &mut g);
+        assert!(l0.is_finite() && l0 > 0.0);
+        let mut scratch = zeros::<E, NH, NE>();
+        let (mut checked, mut kinks) = (0usize, 0usize);
+        for i in 0..Params::<E, NH, NE>::TENSORS {
+            if !p.trainable(i) {
+                assert!(
+                    g.tensor(i).iter().all(|&v| v == 0.0),
+                    "buffer {i} got a gradient"
+                );
+                continue;
+            }
+            for k in 0..p.tensor(i).len() {
+                let v = p.tensor(i)[k];
+                p.tensor_mut(i)[k] = v + H;
+                let fp = loss(&p, &c, &mut scratch);
+                p.tensor_mut(i)[k] = v - H;
+                let fm = loss(&p, &c, &mut scratch);
+                p.tensor_mut(i)[k] = v;
+                let h = H as f64;
+                let (fwd, bwd) = ((fp - l0) / h, (l0 - fm) / h);
+                let fd = (fp - fm) / (2.0 * h);
+                checked += 1;
+                if (fwd - bwd).abs() > KINK * (1.0 + fd.abs()) {
+                    kinks += 1;
+                    continue;
+                }
+                let a = g.tensor(i)[k] as f64;
+                assert!(
+                    (a - fd).abs() <= ATOL + RTOL * fd.abs(),
+                    "tensor {i}[{k}]: analytic {a}, fd {fd}"
+                );
+            }
+        }
+        assert!(
+            (kinks as f64) <= MAX_KINKS * checked as f64,
+            "{kinks} of {checked} differences straddle a kink"
+        );
+    }
+}

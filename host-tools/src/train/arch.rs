@@ -144,7 +144,7 @@ impl<const S: usize, const S1: usize, const SP: usize, const S2: usize, const NE
     fn forward(p: &Self::Params, input: &Self::Input, tape: &mut Self::Tape) -> [f32; NE] {
         let mut code = [0.0; NE];
         p.view::<S, S1, SP, S2, NE>()
-            .forward(&**input, tape, &mut code);
+            .forward(input, tape, &mut code);
         code
     }
 
@@ -155,8 +155,7 @@ impl<const S: usize, const S1: usize, const SP: usize, const S2: usize, const NE
         dcode: &[f32; NE],
         grad: &mut Self::Params,
     ) {
-        p.view::<S, S1, SP, S2, NE>()
-            .vjp(&**input, tape, dcode, grad);
+        p.view::<S, S1, SP, S2, NE>().vjp(input, tape, dcode, grad);
     }
 
     fn model<'a, const NH: usize>(

@@ -29,6 +29,9 @@
 //! [optim]
 //! lr = 1e-3
 //! weight_decay = 0.05          # L2 added to the gradient, as torch.optim.Adam
+//! clip_norm = 0.0              # clip the global gradient norm (0: off)
+//! encoder_lr_scale = 1.0       # step-size multiplier for the encoder's tensors
+//! # lr_adv = { start = 1e-3, end = 1e-4 }  # step size in the rounds (default: lr)
 //!
 //! [schedule]
 //! full_epochs = 200            # N_full
@@ -154,6 +157,10 @@ pub struct OptimSection {
     pub weight_decay: f32,
     /// Clip the global gradient norm to this (0: off).
     pub clip_norm: f32,
+    /// Step size during each round's epochs (default: `lr` throughout, as the paper).
+    pub lr_adv: Option<Schedule>,
+    /// Multiplier of the step size for the environment encoder's tensors.
+    pub encoder_lr_scale: f32,
 }
 
 impl Default for OptimSection {
@@ -162,6 +169,8 @@ impl Default for OptimSection {
             lr: 1e-3,
             weight_decay: 0.05,
             clip_norm: 0.0,
+            lr_adv: None,
+            encoder_lr_scale: 1.0,
         }
     }
 }
@@ -373,6 +382,15 @@ impl TrainConfig {
                 .filter(|l| !l.is_empty())
                 .collect::<Vec<_>>()
                 .join(" ");
+            // Quote the offending line: the reader's messages do not always name the key.
+            let line = at
+                .and_then(|(l, _)| src.lines().nth(l - 1))
+                .map(str::trim)
+                .filter(|l| !l.is_empty());
+            let msg = match line {
+                Some(l) => format!("{msg} (in `{l}`)"),
+                None => msg,
+            };
             TrainError::config(source, at, msg)
         })?;
         cfg.check(source)?;
@@ -425,11 +443,14 @@ impl TrainConfig {
         if d.envs == 0 || d.per_env == 0 || d.batch == 0 {
             return bad("data", "envs, per_env and batch must be > 0");
         }
-        if !pos(self.optim.lr) || !nonneg(self.optim.weight_decay) || !nonneg(self.optim.clip_norm)
+        if !pos(self.optim.lr)
+            || !nonneg(self.optim.weight_decay)
+            || !nonneg(self.optim.clip_norm)
+            || !pos(self.optim.encoder_lr_scale)
         {
             return bad(
                 "optim",
-                "lr must be > 0, weight_decay and clip_norm >= 0 (finite)",
+                "lr and encoder_lr_scale must be > 0, weight_decay and clip_norm >= 0 (finite)",
             );
         }
         if self.schedule.rounds > 0 && self.schedule.round_epochs == 0 {
@@ -437,6 +458,9 @@ impl TrainConfig {
         }
         if self.total_epochs() == 0 {
             return bad("schedule", "no epochs to train");
+        }
+        if let Some(l) = &self.optim.lr_adv {
+            l.check("optim.lr_adv", source, |v| v > 0.0, "> 0")?;
         }
         let a = &self.adversarial;
         if self.schedule.rounds > 0

@@ -17,6 +17,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod eval;
+pub mod finish;
 pub mod init;
 pub mod objective;
 pub mod plot;

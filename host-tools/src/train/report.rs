@@ -62,6 +62,8 @@ pub struct EpochRecord {
     pub gamma: f32,
     /// Probability of feeding back the model's own prediction.
     pub p_own: f32,
+    /// Adam step size.
+    pub lr: f32,
     /// Training samples.
     pub samples: usize,
     /// Minibatches (optimiser steps).

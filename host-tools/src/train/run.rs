@@ -7,24 +7,21 @@
 //! success and robustness), `NAME.png`, and `NAME.ckpt` while training (removed when done).
 
 use super::arch::{CnnEnc, Mlp, TrainEncoder};
-use super::config::{EncoderKind, TrainConfig};
-use super::eval::evaluate;
+use super::config::{AdaptSection, EncoderKind, TrainConfig};
+use super::report::Report;
 use super::report::load_average;
 use super::trainer::Trainer;
-use super::{TrainError, plot};
+use super::{TrainError, finish};
 use crate::Outcome;
-use crate::demos::{self, DemoSet, GenerateOptions};
+use crate::demos::{self, DemoSet, GenerateOptions, Standardisation};
 use crate::task::{COVERAGE_HORIZON, TASK_CAP, TASK_NS, TASK_NT, Task};
-use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 use tfstl::adapt::AdaptConfig;
 use tfstl::model::ModelConfig;
 use tfstl::optim::{Adam, Optimizer};
 use tfstl::policy::Standardise;
 use tfstl::stl::Mode;
-use tfstl::weights::{AlignedBlob, Provenance, encode};
 
 /// Command-line options of `tfstl train`.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -41,6 +38,9 @@ pub struct TrainOptions {
     pub stop_after: Option<usize>,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Skip training: evaluate the existing blob under the config's `[adapt]` and `[eval]`
+    /// (rewriting its adaptation defaults), write metrics and PNG.
+    pub eval_only: bool,
 }
 
 /// Everything shape-independent a run needs.
@@ -113,8 +113,28 @@ pub fn setup(opts: &TrainOptions) -> Result<Setup, TrainError> {
             ));
         }
     };
-    let st = demos.stats;
-    let model_config = ModelConfig {
+    let model_config = model_config(&task, &demos.stats, &cfg.adapt)?;
+    let out_dir = opts.out_dir.clone().unwrap_or(base);
+    Ok(Setup {
+        name,
+        cfg,
+        task,
+        demos,
+        model_config,
+        out_dir,
+    })
+}
+
+/// The blob's configuration for `task`: the task's plant, horizon, spec and signals, the LSTM
+/// input and control standardisation from the demonstrations' `stats`, and the adaptation
+/// defaults `adapt` (`N_gd` = 3, Adam, exact robustness).
+pub fn model_config(
+    task: &Task,
+    stats: &Standardisation,
+    adapt: &AdaptSection,
+) -> Result<ModelConfig<TASK_CAP, TASK_NS, TASK_NT>, TrainError> {
+    let st = stats;
+    let config = ModelConfig {
         dynamics: task.dynamics(),
         input: Standardise {
             mean: [st.mean[0], st.mean[1], st.mean[2], st.mean[3]],
@@ -129,29 +149,21 @@ pub fn setup(opts: &TrainOptions) -> Result<Setup, TrainError> {
         formula: task.formula(),
         signals: task.signals_template(),
         adapt: AdaptConfig {
-            samples: cfg.adapt.samples,
+            samples: adapt.samples,
             max_steps: 3,
             optimizer: Optimizer::Adam(Adam {
-                lr: cfg.adapt.lr,
+                lr: adapt.lr,
                 ..Adam::default()
             }),
             mode: Mode::Exact,
         },
     };
-    model_config.check().map_err(|e| {
+    config.check().map_err(|e| {
         TrainError::Demos(demos::DemoError::Generate(format!(
             "the demonstrations give an unusable standardisation: {e}"
         )))
     })?;
-    let out_dir = opts.out_dir.clone().unwrap_or(base);
-    Ok(Setup {
-        name,
-        cfg,
-        task,
-        demos,
-        model_config,
-        out_dir,
-    })
+    Ok(config)
 }
 
 /// Model shapes this build trains: `(encoder, NH, MLP code size or CNN image side)`.
@@ -213,40 +225,11 @@ pub fn train(opts: &TrainOptions, out: &mut dyn Write) -> Result<Outcome, TrainE
     result
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
+pub(crate) fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
     TrainError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
     }
-}
-
-fn write_file(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    std::fs::write(path, bytes).map_err(|e| io_err(path, e))
-}
-
-/// The closed-loop metrics file beside a blob.
-#[derive(Serialize)]
-struct Metrics<'a> {
-    name: &'a str,
-    blob: String,
-    episodes: usize,
-    eval_seed: u64,
-    disturbance_std: [f32; 2],
-    adapt: AdaptConfig,
-    results: Vec<MetricRow<'a>>,
-    train_s: f64,
-    threads: usize,
-    load_start: Option<[f64; 3]>,
-    load_end: Option<[f64; 3]>,
-}
-
-#[derive(Serialize)]
-struct MetricRow<'a> {
-    strategy: &'a str,
-    successes: usize,
-    success_rate: f64,
-    rho: &'a super::report::Quantiles,
-    mean_adapt_steps: f64,
 }
 
 fn run<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
@@ -257,6 +240,17 @@ fn run<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
     std::fs::create_dir_all(&s.out_dir).map_err(|e| io_err(&s.out_dir, e))?;
     let file = |ext: &str| s.out_dir.join(format!("{}.{ext}", s.name));
     let ckpt = file("ckpt");
+    if opts.eval_only {
+        let params = finish::params_from_blob::<E, NH, NE>(&file("tfw"), &s.model_config)?;
+        let mut report = match std::fs::read(file("report.json")) {
+            Ok(bytes) => {
+                serde_json::from_slice(&bytes).map_err(|e| io_err(&file("report.json"), e))?
+            }
+            Err(_) => Report::default(),
+        };
+        report.eval.clear();
+        return finish::outputs::<E, NH, NE>(s, &params, &mut report, out);
+    }
     if opts.resume && !ckpt.exists() {
         return Err(TrainError::Checkpoint(format!(
             "{}: nothing to resume",
@@ -267,140 +261,17 @@ fn run<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
     tr.report.timings.threads = rayon::current_num_threads();
     tr.report.timings.load_start = load_average();
     let done = tr.run(opts, &ckpt)?;
-    let say = |out: &mut dyn Write, line: String| {
-        writeln!(out, "{line}").map_err(|e| io_err(Path::new("stdout"), e))
-    };
     if !done {
-        say(
+        writeln!(
             out,
-            format!(
-                "stopped after {} epochs; checkpoint {}",
-                tr.epoch,
-                ckpt.display()
-            ),
-        )?;
+            "stopped after {} epochs; checkpoint {}",
+            tr.epoch,
+            ckpt.display()
+        )
+        .map_err(|e| io_err(Path::new("stdout"), e))?;
         return Ok(Outcome::Pass);
     }
-    let cfg = &s.cfg;
-    let note = format!(
-        "{} encoder, NH {NH}, NE {NE}; {} initial samples ({} envs), {} + {} x {} epochs, {} demos",
-        match cfg.model.encoder {
-            EncoderKind::Mlp => "MLP",
-            EncoderKind::Cnn => "CNN",
-        },
-        cfg.data.envs * cfg.data.per_env,
-        cfg.data.envs,
-        cfg.schedule.full_epochs,
-        cfg.schedule.rounds,
-        cfg.schedule.round_epochs,
-        s.demos.demos.len()
-    );
-    let producer = format!("tfstl-tools {} train", env!("CARGO_PKG_VERSION"));
-    let source = format!("{}.toml", s.name);
-    let prov = Provenance {
-        producer: &producer,
-        source: &source,
-        seed: cfg.seed,
-        created: &cfg.created,
-        note: &note,
-    };
-    let blob = encode(&*tr.state.params, &s.model_config, &prov, E::IMAGE)?;
-    let aligned = AlignedBlob::new(&blob);
-    tfstl::weights::decode::<E::View<'_>, NH, NE, TASK_CAP, TASK_NS, TASK_NT>(aligned.bytes())?;
-    let blob_path = file("tfw");
-    write_file(&blob_path, &blob)?;
-    tr.report.blob = Some((blob_path.display().to_string(), blob.len()));
-    say(
-        out,
-        format!("wrote {} ({} bytes)", blob_path.display(), blob.len()),
-    )?;
-
-    let t = Instant::now();
-    let mut plotted = false;
-    for strategy in cfg.strategies() {
-        if cfg.eval.episodes == 0 {
-            break;
-        }
-        let (ev, eps) = evaluate::<E, NH, NE>(
-            &s.task,
-            &tr.state.params,
-            &s.model_config,
-            strategy,
-            cfg.eval.episodes,
-            cfg.eval.seed,
-        )?;
-        say(
-            out,
-            format!(
-                "{}: {}/{} satisfied ({:.0}%), rho median {:+.3}, min {:+.3}",
-                ev.strategy,
-                ev.successes,
-                ev.episodes,
-                100.0 * ev.success_rate,
-                ev.rho.q[4],
-                ev.rho.q[0]
-            ),
-        )?;
-        if !plotted && cfg.eval.plot > 0 {
-            let n = cfg.eval.plot.min(eps.len());
-            let title = format!(
-                "{}: {} closed-loop runs ({}), disturbance std {:?}; {} of {} satisfied",
-                s.name,
-                n,
-                ev.strategy,
-                s.task.dynamics().disturbance_std,
-                eps[..n].iter().filter(|e| e.rho > 0.0).count(),
-                n
-            );
-            plot::episodes(&s.task, &eps[..n], &title, &file("png"))?;
-            plotted = true;
-        }
-        tr.report.eval.push(ev);
-    }
-    tr.report.timings.eval_s = t.elapsed().as_secs_f64();
-    tr.report.timings.load_end = load_average();
-    if !tr.report.eval.is_empty() {
-        let metrics = Metrics {
-            name: &s.name,
-            blob: format!("{}.tfw", s.name),
-            episodes: cfg.eval.episodes,
-            eval_seed: cfg.eval.seed,
-            disturbance_std: s.task.dynamics().disturbance_std,
-            adapt: s.model_config.adapt,
-            results: tr
-                .report
-                .eval
-                .iter()
-                .map(|e| MetricRow {
-                    strategy: &e.strategy,
-                    successes: e.successes,
-                    success_rate: e.success_rate,
-                    rho: &e.rho,
-                    mean_adapt_steps: e.mean_adapt_steps,
-                })
-                .collect(),
-            train_s: tr.report.timings.train_s,
-            threads: tr.report.timings.threads,
-            load_start: tr.report.timings.load_start,
-            load_end: tr.report.timings.load_end,
-        };
-        let json =
-            serde_json::to_string_pretty(&metrics).map_err(|e| io_err(&file("metrics.json"), e))?;
-        write_file(&file("metrics.json"), format!("{json}\n").as_bytes())?;
-    }
-    let json =
-        serde_json::to_string_pretty(&tr.report).map_err(|e| io_err(&file("report.json"), e))?;
-    write_file(&file("report.json"), format!("{json}\n").as_bytes())?;
-    say(
-        out,
-        format!(
-            "trained {} epochs in {:.1} s on {} threads; report {}",
-            tr.epoch,
-            tr.report.timings.train_s,
-            tr.report.timings.threads,
-            file("report.json").display()
-        ),
-    )?;
+    let outcome = finish::outputs::<E, NH, NE>(s, &tr.state.params, &mut tr.report, out)?;
     std::fs::remove_file(&ckpt).map_err(|e| io_err(&ckpt, e))?;
-    Ok(Outcome::Pass)
+    Ok(outcome)
 }

@@ -232,17 +232,37 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             let rhos =
                 batch::robustness_of::<E, NH, NE>(&self.state.params, &self.s.model_config, &list)?;
             candidates += a.envs * a.per_env;
-            for ((env, (d, s)), r) in envs
-                .into_iter()
-                .zip(data.into_iter().zip(samples))
-                .zip(rhos)
-            {
-                let x0s: Vec<[f32; NX]> = s
+            // Every violator of the pass, then (if there are more than still needed) a uniform
+            // choice among them, so the additions follow the violation distribution rather
+            // than the first candidate environments.
+            let mut viol: Vec<(usize, usize)> = rhos
+                .iter()
+                .enumerate()
+                .flat_map(|(c, r)| {
+                    r.iter()
+                        .enumerate()
+                        .filter(|(_, rho)| **rho <= 0.0)
+                        .map(move |(j, _)| (c, j))
+                })
+                .collect();
+            let need = a.n_adv - found;
+            if viol.len() > need {
+                let seed = derive(
+                    self.s.cfg.seed,
+                    &[stream::ADVERSARIAL, round as u64, pass as u64, u64::MAX],
+                );
+                let order = super::data::permutation(viol.len(), &mut Rng::new(seed));
+                let mut keep: Vec<(usize, usize)> =
+                    order[..need].iter().map(|&k| viol[k]).collect();
+                keep.sort_unstable();
+                viol = keep;
+            }
+            let mut data: Vec<Option<EnvData<E::Input>>> = data.into_iter().map(Some).collect();
+            for (c, (env, s)) in envs.into_iter().zip(samples).enumerate() {
+                let x0s: Vec<[f32; NX]> = viol
                     .iter()
-                    .zip(&r)
-                    .filter(|(_, rho)| **rho <= 0.0)
-                    .map(|((x0, _), _)| *x0)
-                    .take(a.n_adv - found)
+                    .filter(|(vc, _)| *vc == c)
+                    .map(|&(_, j)| s[j].0)
                     .collect();
                 if x0s.is_empty() {
                     continue;
@@ -250,7 +270,9 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
                 found += x0s.len();
                 added_envs += 1;
                 self.set.groups.push(super::data::Group { env, x0s, round });
-                self.cache.push(d);
+                if let Some(d) = data[c].take() {
+                    self.cache.push(d);
+                }
             }
             if found >= a.n_adv {
                 break;
@@ -273,7 +295,7 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
     }
 
     /// One Adam step on the trainable tensors (skipped when the gradient is not finite).
-    fn update(&mut self) -> bool {
+    fn update(&mut self, lr: f32) -> bool {
         if !self.grad.all_finite() {
             return false;
         }
@@ -296,14 +318,23 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             }
         }
         let adam = Adam {
-            lr: o.lr,
+            lr,
             weight_decay: o.weight_decay,
             ..Adam::default()
+        };
+        let enc = Adam {
+            lr: lr * o.encoder_lr_scale,
+            ..adam
         };
         self.step += 1;
         let st = &mut self.state;
         for i in 0..Params::<E, NH, NE>::TENSORS {
             if st.params.trainable(i) {
+                let adam = if i < <E::Params as ParamSet>::TENSORS {
+                    &enc
+                } else {
+                    &adam
+                };
                 adam.step(
                     self.step,
                     st.params.tensor_mut(i),
@@ -331,6 +362,10 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
                 l.gamma_adv.value(i, n),
                 l.p_own_adv.value(i, n),
             )
+        };
+        let lr = match (&cfg.optim.lr_adv, round) {
+            (Some(s), r) if r > 0 => s.value(i, n),
+            _ => cfg.optim.lr,
         };
         let std = self.s.task.dynamics().disturbance_std();
         let n_demos = self.s.demos.demos.len();
@@ -392,7 +427,7 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             stats.add(&s);
             timing.add(&t);
             let tu = Instant::now();
-            if !self.update() {
+            if !self.update(lr) {
                 skipped += 1;
             }
             update_s += tu.elapsed().as_secs_f64();
@@ -407,6 +442,7 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             beta,
             gamma,
             p_own,
+            lr,
             samples: self.set.len(),
             batches: batches.len(),
             skipped,
