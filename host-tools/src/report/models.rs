@@ -186,6 +186,7 @@ pub fn train_model(
             resume: false,
             stop_after: None,
             progress: false,
+            eval_only: false,
         },
         &mut sink,
     )
