@@ -463,7 +463,7 @@ mod report_cli {
         #[arg(long)]
         quick: bool,
         /// Main controller of the x_cov = 11 and 100-trial experiments (default: the shipped
-        /// weights/coverage-h128-cnn.tfw; with --quick, the tiny γ = 1.4 model it trains).
+        /// weights/coverage-h128-cnn.tfw; with --quick or without it, the γ = 1.4, K = 5 ablation model).
         #[arg(long, value_name = "W.tfw")]
         weights: Option<PathBuf>,
         /// Folder of trained ablation models (NAME.tfw + NAME.toml), read unless --quick.

@@ -64,7 +64,7 @@ pub struct ReportOptions {
     /// Reduced run (CI).
     pub quick: bool,
     /// Main controller of experiments 3 and 4 (default: the shipped paper-size model; with
-    /// `--quick`, the tiny γ = 1.4 model the report trains).
+    /// `--quick`, or when that is not shipped, the γ = 1.4, K = 5 ablation model).
     pub weights: Option<PathBuf>,
     /// Folder of shipped ablation models (read unless `quick`).
     pub ablation_dir: PathBuf,

@@ -10,7 +10,7 @@
 //! handful of samples so CI can exercise the whole path in seconds.
 
 use super::ReportError;
-use crate::train::config::TrainConfig;
+use crate::train::config::{DemosSection, TrainConfig};
 use crate::train::schedule::Schedule;
 use crate::train::{TrainOptions, train};
 use std::path::{Path, PathBuf};
@@ -27,6 +27,8 @@ pub const ROUNDS_DEFAULT: usize = 5;
 /// The training config of the shipped NH = 32 model, relative to the repository root: the
 /// base of the full ablation recipe when it exists.
 pub const SHIPPED_RECIPE: &str = "weights/coverage-h32.toml";
+/// The shipped demonstrations, relative to the repository root.
+pub const DEMOS_DIR: &str = "weights/demos/coverage";
 
 /// One ablation model to obtain.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -67,8 +69,11 @@ pub struct AblationModel {
 }
 
 /// The training recipe with `spec`'s γ and K: `base` (a config file: the shipped model's, its
-/// seed kept), or `tfstl train`'s defaults at NH 32, MLP code 16 with 32 generated
-/// demonstrations and seed `seed`; `quick`: a tiny version (8 demos, 16 samples, 4 + K epochs).
+/// seed kept), or else the built-in one — `tfstl train`'s defaults (the paper's) at NH 32, MLP
+/// code 16, with the train branch's tuned NH 32 data and optimiser settings (64 environments ×
+/// 2 initial states, 128 × 8 adversarial candidates, weight decay 0.005, step size 1e-3 → 1e-4
+/// over the rounds), the shipped 32 demonstrations and seed `seed`; `quick`: a tiny version
+/// (8 generated demos, 16 samples, 4 + K epochs).
 ///
 /// γ scales the imitation weight's whole annealing by `γ / γ_base` (`γ_base` the recipe's
 /// final full-phase weight, 1.4 by default: start 14 → end 1.4, 0.93 in the rounds), so the
@@ -123,26 +128,50 @@ episodes = 0
 encoder = "mlp"
 nh = 32
 code = 16
-[demos]
-generate = 32
+[data]
+envs = 64
+per_env = 2
+[adversarial]
+envs = 128
+per_env = 8
+[optim]
+weight_decay = 0.005
+lr_adv = { start = 1e-3, end = 1e-4, centre = 0.5, width = 0.15 }
 [eval]
 episodes = 0
 "#
     };
-    let cfg = TrainConfig::from_toml(base, "built-in ablation recipe")
+    let mut cfg = TrainConfig::from_toml(base, "built-in ablation recipe")
         .map_err(|e| ReportError(format!("ablation recipe: {e}")))?;
+    if !quick {
+        cfg.demos = demos_section();
+    }
     let mut cfg = adjust(cfg, spec);
     cfg.seed = seed;
     Ok(cfg)
 }
 
+/// The shipped demonstrations (`weights/demos/coverage`, 32 scripted runs) by absolute path,
+/// or 32 freshly generated ones (the same driver) where the folder is missing.
+fn demos_section() -> DemosSection {
+    let dir = crate::simulate::resolve_weights(Path::new(DEMOS_DIR));
+    if dir.join("index.json").exists() {
+        let dir = std::fs::canonicalize(&dir).unwrap_or(dir);
+        DemosSection {
+            dir: Some(dir),
+            ..DemosSection::default()
+        }
+    } else {
+        DemosSection {
+            generate: Some(32),
+            ..DemosSection::default()
+        }
+    }
+}
+
 fn adjust(mut cfg: TrainConfig, spec: &AblationSpec) -> TrainConfig {
     let base = cfg.loss.gamma.end;
-    let k = if base > 0.0 {
-        spec.gamma / base
-    } else {
-        0.0
-    };
+    let k = if base > 0.0 { spec.gamma / base } else { 0.0 };
     cfg.eval.episodes = 0;
     let l = &mut cfg.loss;
     l.gamma = Schedule {
@@ -170,7 +199,12 @@ pub fn train_model(
 ) -> Result<(PathBuf, f64), ReportError> {
     let name = spec.name();
     let shipped = crate::simulate::resolve_weights(Path::new(SHIPPED_RECIPE));
-    let cfg = recipe(spec, quick, 1, shipped.exists().then_some(shipped.as_path()))?;
+    let cfg = recipe(
+        spec,
+        quick,
+        1,
+        shipped.exists().then_some(shipped.as_path()),
+    )?;
     std::fs::create_dir_all(dir)
         .map_err(|e| ReportError(format!("{}: cannot create: {e}", dir.display())))?;
     let path = dir.join(format!("{name}.toml"));
