@@ -185,12 +185,13 @@ pub fn run(o: &ReportOptions, log: &mut dyn Write) -> Result<ReportSummary, Repo
     };
     let threads = o.threads.max(1);
     // Check the main controller before hours of work.
+    // Without --weights: the shipped paper-size model, or (quick, or not shipped) the γ = 1.4,
+    // K = 5 ablation model.
+    let default = simulate::resolve_weights(Path::new(simulate::DEFAULT_WEIGHTS));
     let given = match &o.weights {
         Some(p) => Some(simulate::resolve_weights(p)),
-        None if o.quick => None,
-        None => Some(simulate::resolve_weights(Path::new(
-            simulate::DEFAULT_WEIGHTS,
-        ))),
+        None if o.quick || !default.exists() => None,
+        None => Some(default),
     };
     if let Some(p) = &given {
         let f = TfwFile::read(p)?;
