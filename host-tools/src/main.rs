@@ -5,6 +5,8 @@
 
 mod cli_init;
 mod cli_latency;
+mod cli_report;
+mod cli_simulate;
 mod cli_weights;
 
 use anyhow::Result;
@@ -16,6 +18,7 @@ use tfstl_tools::Outcome;
 use tfstl_tools::demos::{self, GenerateOptions};
 use tfstl_tools::spec_cmd::{self, EvalOptions, SpecInput};
 use tfstl_tools::task::Task;
+use tfstl_tools::train;
 
 /// Exit status for errors (bad input, unreadable files, internal errors).
 const EXIT_ERROR: u8 = 2;
@@ -45,6 +48,13 @@ enum Command {
     Init(cli_init::InitArgs),
     /// Check that the controller step fits its deadline (host, or the firmware under QEMU).
     VerifyLatency(cli_latency::LatencyArgs),
+    /// Closed-loop evaluation: every strategy on random environments and initial states under
+    /// disturbance; success rate, robustness and per-step compute time.
+    Simulate(cli_simulate::SimulateArgs),
+    /// The paper's experiments (γ and K ablations, x_cov = 11, 100 trials): DIR/report.md + PNGs.
+    Report(cli_report::ReportArgs),
+    /// Train a controller (Algorithm 1): writes NAME.tfw, NAME.report.json, NAME.metrics.json.
+    Train(TrainArgs),
     /// Expert demonstrations: generate human-like runs, import recorded ones, plot them.
     #[command(subcommand)]
     Demos(DemosCommand),
@@ -207,6 +217,32 @@ fn parse_beta(s: &str) -> Result<f32, String> {
     }
 }
 
+#[derive(Args)]
+struct TrainArgs {
+    /// Training config (TOML); NAME is its file stem.
+    #[arg(long, value_name = "FILE")]
+    config: PathBuf,
+    /// Worker threads (default: every core); results do not depend on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
+    /// Continue from OUT_DIR/NAME.ckpt.
+    #[arg(long)]
+    resume: bool,
+    /// Output folder (default: the config file's folder).
+    #[arg(short = 'o', long = "out", value_name = "OUT_DIR")]
+    out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Skip training: evaluate OUT_DIR/NAME.tfw under the config's [adapt] and [eval]
+    /// (rewriting the blob's adaptation defaults); write metrics and PNG.
+    #[arg(long, conflicts_with = "resume")]
+    eval_only: bool,
+    /// Stop once this many epochs are done, keeping the checkpoint (for testing --resume).
+    #[arg(long, value_name = "EPOCHS", hide = true)]
+    stop_after: Option<usize>,
+}
+
 fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
     Ok(match cli.command {
         Command::Spec(SpecCommand::Check(a)) => spec_cmd::check(&a.spec.input(), out)?,
@@ -225,6 +261,20 @@ fn run(cli: Cli, out: &mut dyn Write) -> Result<Outcome> {
         Command::Init(a) => cli_init::run(a, out)?,
         Command::VerifyLatency(a) => cli_latency::run(a, out)?,
         Command::Demos(c) => demos_cmd(c, out)?,
+        Command::Simulate(a) => cli_simulate::run(a, out)?,
+        Command::Report(a) => cli_report::run(a, out)?,
+        Command::Train(a) => {
+            let opts = train::TrainOptions {
+                config: a.config,
+                out_dir: a.out,
+                threads: a.threads.map(usize::from),
+                resume: a.resume,
+                stop_after: a.stop_after,
+                progress: !a.quiet,
+                eval_only: a.eval_only,
+            };
+            train::train(&opts, out)?
+        }
         Command::InternalPanic => panic!("internal-panic was asked for"),
     })
 }

@@ -5,7 +5,7 @@
 //! (grey box) and the task's regions as discs or boxes (cover blue, avoid red, goal green, any
 //! other region grey), the run's path in its own colour with a dot per sample (dots bunch up
 //! where the car is slow), a ring at the start and a filled dot at the end, and a caption
-//! with the run's number, environment and ρ. At most [`MAX_PANELS`] runs are drawn.
+//! with the run's number, environment and ρ.
 
 use super::{Demo, DemoError};
 use crate::task::{Channel, Shape, Task};
@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 /// DejaVu Sans (see `host-tools/assets/DejaVuSans-LICENSE.txt`).
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// The family name the embedded font is registered under.
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 /// Panel width in pixels; the height adds the caption so the map itself is square.
 const PANEL: u32 = 300;
 /// Caption height in a panel.
@@ -27,10 +27,14 @@ const COLS: usize = 8;
 /// Panels drawn at most (the first ones; the title says how many there are).
 pub const MAX_PANELS: usize = 96;
 
-fn font() -> Result<(), DemoError> {
+/// Registers the embedded font once; whether it loaded.
+pub(crate) fn font_registered() -> bool {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
-    if ok {
+    *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok())
+}
+
+fn font() -> Result<(), DemoError> {
+    if font_registered() {
         Ok(())
     } else {
         Err(DemoError::Plot("the embedded font did not load".into()))
@@ -42,7 +46,7 @@ fn plot_err(e: impl std::fmt::Display) -> DemoError {
 }
 
 /// A colour per run: evenly spaced hues, darkened for contrast on white.
-fn run_colour(i: usize) -> RGBColor {
+pub(crate) fn run_colour(i: usize) -> RGBColor {
     let h = (i as f64 * 0.618_034) % 1.0;
     let (r, g, b) = hsv(h, 0.85, 0.75);
     RGBColor(r, g, b)
@@ -58,7 +62,7 @@ fn hsv(h: f64, s: f64, v: f64) -> (u8, u8, u8) {
 }
 
 /// The outline of `shape` as a polygon in world coordinates.
-fn outline(shape: &Shape) -> Vec<(f64, f64)> {
+pub(crate) fn outline(shape: &Shape) -> Vec<(f64, f64)> {
     match *shape {
         Shape::Disc { centre, radius } => (0..96)
             .map(|k| {
@@ -77,7 +81,7 @@ fn outline(shape: &Shape) -> Vec<(f64, f64)> {
 }
 
 /// Fill colour of a region by its role in the task's `[driver]` (or grey).
-fn region_colour(task: &Task, i: usize) -> RGBColor {
+pub(crate) fn region_colour(task: &Task, i: usize) -> RGBColor {
     match task.driver() {
         Some(r) if r.cover == i => RGBColor(120, 160, 235),
         Some(r) if r.avoid == i => RGBColor(230, 110, 100),
@@ -88,23 +92,8 @@ fn region_colour(task: &Task, i: usize) -> RGBColor {
 
 /// Draws `demos` of `task` as small multiples into the PNG file `out`.
 pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
-    if demos.is_empty() {
-        return Err(DemoError::Plot("no demonstrations to draw".into()));
-    }
-    font()?;
     let total = demos.len();
-    let demos = &demos[..total.min(MAX_PANELS)];
-    let n = demos.len();
-    let cols = n.min(COLS);
-    let rows = n.div_ceil(cols);
-    let title_h = 44u32;
-    let size = (
-        cols as u32 * PANEL,
-        rows as u32 * (PANEL + CAPTION) + title_h,
-    );
-    let root = BitMapBackend::new(out, size).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let (top, body) = root.split_vertically(title_h);
+    let n = total.min(MAX_PANELS);
     let (lo, hi) = task.env_range();
     let shown = if n < total {
         format!("the first {n} of {total}")
@@ -124,8 +113,30 @@ pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {
             .join(", "),
         task.dynamics().dt
     );
+    plot_titled(task, demos, &title, out)
+}
+
+/// [`plot`] with the given title line (e.g. for closed-loop runs of a trained controller); at
+/// most [`MAX_PANELS`] panels.
+pub fn plot_titled(task: &Task, demos: &[Demo], title: &str, out: &Path) -> Result<(), DemoError> {
+    if demos.is_empty() {
+        return Err(DemoError::Plot("no demonstrations to draw".into()));
+    }
+    font()?;
+    let demos = &demos[..demos.len().min(MAX_PANELS)];
+    let n = demos.len();
+    let cols = n.min(COLS);
+    let rows = n.div_ceil(cols);
+    let title_h = 44u32;
+    let size = (
+        cols as u32 * PANEL,
+        rows as u32 * (PANEL + CAPTION) + title_h,
+    );
+    let root = BitMapBackend::new(out, size).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (top, body) = root.split_vertically(title_h);
     top.draw(&Text::new(
-        title,
+        title.to_owned(),
         (12, 12),
         (FAMILY, 20).into_font().color(&BLACK),
     ))
