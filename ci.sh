@@ -51,7 +51,7 @@ step "firmware: on-target tests under QEMU (cargo test)"
 # footprint with the committed snapshot (fails on growth > 2 %). Deadlines at 168 MHz, CPI 1.
 step "firmware h32: closed loop, host = target, latency (M = 1), footprint snapshot"
 timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
-  --weights weights/dev/coverage-h32-init.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
+  --weights weights/coverage-h32.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 128 --ram-kib 192 --snapshot firmware/footprint-h32.txt
 
 step "firmware h128: closed loop, host = target, latency (TF, TF*-1 at M = 1), footprint snapshot"

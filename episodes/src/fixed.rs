@@ -71,7 +71,7 @@ pub mod h32 {
     /// Code size.
     pub const NE: usize = 16;
     /// The blob, relative to the repository root. Trained: `weights/coverage-h32.tfw`.
-    pub const BLOB: &str = "weights/dev/coverage-h32-init.tfw";
+    pub const BLOB: &str = "weights/coverage-h32.tfw";
     /// Full-horizon episodes: TF in three environments (one out of distribution), TF*-1 and
     /// TF*-3 at M = 1 and M = 4.
     pub const EPISODES: &[Episode] = &[

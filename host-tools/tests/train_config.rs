@@ -30,7 +30,9 @@ fn minimal_config_has_the_papers_defaults_and_round_trips() {
     let back = TrainConfig::from_toml(&c.to_toml(), "round trip").unwrap();
     assert_eq!(back, c);
     for f in ["coverage-h32.toml", "coverage-h128-cnn.toml"] {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights").join(f);
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../weights")
+            .join(f);
         let c = TrainConfig::from_path(&p).unwrap();
         assert_eq!(c.total_epochs(), 300, "{f}");
     }
@@ -56,7 +58,12 @@ fn logistic_schedule_follows_its_formula() {
 
 #[test]
 fn strategy_names_round_trip() {
-    for s in [Strategy::Tf, Strategy::OpenLoop, Strategy::TfStar(1), Strategy::TfStar(3)] {
+    for s in [
+        Strategy::Tf,
+        Strategy::OpenLoop,
+        Strategy::TfStar(1),
+        Strategy::TfStar(3),
+    ] {
         assert_eq!(parse_strategy(&strategy_name(s)), Some(s));
     }
     for bad in ["", "tf*0", "tf*", "TF", "tf*256", "tf* 3"] {
@@ -86,7 +93,13 @@ fn streams_permutations_and_minibatches() {
     seen.sort_unstable();
     assert_eq!(seen, (0..5).collect::<Vec<_>>());
     for b in &batches[..batches.len() - 1] {
-        assert!(b.groups.iter().map(|&g| set.groups[g].x0s.len()).sum::<usize>() >= 4);
+        assert!(
+            b.groups
+                .iter()
+                .map(|&g| set.groups[g].x0s.len())
+                .sum::<usize>()
+                >= 4
+        );
     }
     // Demonstrations dealt two per batch, cycling through all three.
     assert!(batches.iter().all(|b| b.demos.len() == 2));

@@ -128,6 +128,8 @@ episodes = 0
 encoder = "mlp"
 nh = 32
 code = 16
+[demos]
+generate = 32
 [data]
 envs = 64
 per_env = 2
@@ -144,6 +146,7 @@ episodes = 0
     let mut cfg = TrainConfig::from_toml(base, "built-in ablation recipe")
         .map_err(|e| ReportError(format!("ablation recipe: {e}")))?;
     if !quick {
+        // The shipped demonstrations replace the placeholder (32 generated) where present.
         cfg.demos = demos_section();
     }
     let mut cfg = adjust(cfg, spec);
