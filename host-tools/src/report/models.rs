@@ -88,7 +88,9 @@ pub fn recipe(
         let mut cfg = TrainConfig::from_path(path)
             .map_err(|e| ReportError(format!("ablation recipe: {e}")))?;
         // Paths in the config are relative to its folder; the copy is written elsewhere.
+        // Absolute, so the copy's paths still point at the base's files.
         let dir = path.parent().unwrap_or(Path::new("."));
+        let dir = &std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
         if let Some(d) = cfg.demos.dir.as_mut().filter(|d| d.is_relative()) {
             *d = dir.join(&*d);
         }
@@ -297,5 +299,19 @@ mod tests {
         // The text form trains the same thing.
         let again = TrainConfig::from_toml(&zero.to_toml(), "x").unwrap();
         assert_eq!(again, zero);
+    }
+
+    #[test]
+    fn a_base_config_keeps_its_demonstrations_when_copied() {
+        let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/coverage-h32.toml");
+        let spec = AblationSpec {
+            gamma: 0.7,
+            rounds: 2,
+        };
+        let cfg = recipe(&spec, false, 1, Some(base.as_path())).unwrap();
+        let dir = cfg.demos.dir.expect("the shipped recipe names its demonstrations");
+        assert!(dir.is_absolute(), "{}", dir.display());
+        assert!(dir.join("index.json").exists(), "{}", dir.display());
+        assert_eq!((cfg.loss.gamma.end, cfg.schedule.rounds), (0.7, 2));
     }
 }
