@@ -239,7 +239,7 @@ pub fn run(o: &ReportOptions, log: &mut dyn Write) -> Result<ReportSummary, Repo
     sections.push(trials::section(&task, &main, &sizes, o)?);
     let seconds = started.elapsed().as_secs_f64();
     let load = [load_start, crate::train::report::load_average()];
-    let md = markdown(o, &main, &models, &sections, seconds, load);
+    let md = markdown(o, &main, &models, &sections, &sizes, seconds, load);
     let path = o.out.join("report.md");
     std::fs::write(&path, md).map_err(|e| ReportError(format!("{}: {e}", path.display())))?;
     Ok(ReportSummary {
@@ -254,6 +254,7 @@ fn markdown(
     main: &Path,
     models: &[models::AblationModel],
     sections: &[Section],
+    sizes: &Sizes,
     seconds: f64,
     load: [Option<[f64; 3]>; 2],
 ) -> String {
@@ -333,12 +334,15 @@ fn markdown(
         if o.quick { " --quick" } else { "" }
     ));
     s.push_str(&format!(
-        "tfstl simulate --weights {}                # experiment 4's table\n",
-        main.display()
+        "tfstl simulate --weights {} --seed {}    # experiment 4's trials\n",
+        main.display(),
+        o.seed
     ));
     s.push_str(&format!(
-        "tfstl simulate --weights {} --x-cov 11     # experiment 3 over random initial states\n",
-        main.display()
+        "tfstl simulate --weights {} --x-cov 11 --seed {} --trials {}    # experiment 3's draws (its trial 0 starts at the centre)\n",
+        main.display(),
+        o.seed + ood::SEED_OFFSET,
+        sizes.ood_trials + 1
     ));
     s.push_str("```\n");
     s

@@ -14,7 +14,7 @@ use std::time::Instant;
 /// The out-of-distribution coverage centre.
 pub const X_COV: f32 = 11.0;
 /// Seed offset of this experiment's trials.
-const SEED_OFFSET: u64 = 2_000;
+pub const SEED_OFFSET: u64 = 2_000;
 
 /// The paper's robustness of its one run per strategy at `x_cov = 11`.
 pub fn paper_rho(s: StrategyKind) -> Option<f64> {
