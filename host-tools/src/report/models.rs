@@ -309,7 +309,10 @@ mod tests {
             rounds: 2,
         };
         let cfg = recipe(&spec, false, 1, Some(base.as_path())).unwrap();
-        let dir = cfg.demos.dir.expect("the shipped recipe names its demonstrations");
+        let dir = cfg
+            .demos
+            .dir
+            .expect("the shipped recipe names its demonstrations");
         assert!(dir.is_absolute(), "{}", dir.display());
         assert!(dir.join("index.json").exists(), "{}", dir.display());
         assert_eq!((cfg.loss.gamma.end, cfg.schedule.rounds), (0.7, 2));
