@@ -7,14 +7,14 @@
 //! the minibatch holds) plus a few demonstrations for the imitation term.
 //!
 //! Every random draw comes from a stream derived from the master seed and the draw's place
-//! (purpose, epoch, minibatch, round, candidate) with [`derive`], so nothing depends on the
+//! (purpose, epoch, minibatch, round, candidate) with [`derive()`], so nothing depends on the
 //! order in which threads finish and a resumed run redraws exactly what it would have drawn.
 
 use crate::task::{NX, Task};
 use serde::{Deserialize, Serialize};
 use tfstl::rng::Rng;
 
-/// Stream purposes for [`derive`].
+/// Stream purposes for [`derive()`].
 pub mod stream {
     /// Weight initialisation.
     pub const INIT: u64 = 1;
