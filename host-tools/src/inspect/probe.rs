@@ -1,10 +1,10 @@
 //! The typed side of `inspect`: does the blob decode with the runtime's types in this build,
 //! and how large is its encoder's scratch.
 
-use crate::tfw::dispatch::{CNN_C, CNN_C1, CNN_K, ModelVisitor, dispatch};
+use crate::tfw::dispatch::{CNN_C, CNN_C1, CNN_K, HostCnn, ModelVisitor, dispatch};
 use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, TfwFile};
 use core::mem::size_of;
-use tfstl::encoder::{Cnn, CnnScratch, MlpEncoder, MlpEncoderTape};
+use tfstl::encoder::{CnnScratch, MlpEncoder, MlpEncoderTape};
 use tfstl::weights::{AlignedBlob, decode};
 
 /// What the typed probe found.
@@ -41,15 +41,7 @@ impl ModelVisitor for P<'_> {
     >(
         self,
     ) -> Probe {
-        type C<
-            'a,
-            const S: usize,
-            const S1: usize,
-            const SP: usize,
-            const S2: usize,
-            const NE: usize,
-        > = Cnn<'a, CNN_C, S, CNN_C1, CNN_K, S1, SP, S2, NE>;
-        let r = decode::<C<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.0);
+        let r = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.0);
         Probe {
             decode: r.map_or_else(
                 |e| e.to_string(),

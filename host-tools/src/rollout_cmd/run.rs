@@ -2,12 +2,12 @@
 
 use super::inputs::EncoderInput;
 use crate::tfw::dispatch::{
-    CNN_C, CNN_C1, CNN_K, HorizonVisitor, ModelVisitor, dispatch, with_horizon,
+    CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
 use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, TfwFile, WeightsError};
 use tfstl::controller::{ControllerState, Strategy};
 use tfstl::dynamics::Dynamics;
-use tfstl::encoder::{Cnn, CnnScratch, MlpEncoder, MlpEncoderTape};
+use tfstl::encoder::{CnnScratch, MlpEncoder, MlpEncoderTape};
 use tfstl::model::{EnvEncoder, Model, NU, NX};
 use tfstl::robustness::{TrajectoryBuffers, robustness};
 use tfstl::stl::Mode;
@@ -78,15 +78,7 @@ impl ModelVisitor for V<'_> {
     >(
         self,
     ) -> Out {
-        type C<
-            'a,
-            const S: usize,
-            const S1: usize,
-            const SP: usize,
-            const S2: usize,
-            const NE: usize,
-        > = Cnn<'a, CNN_C, S, CNN_C1, CNN_K, S1, SP, S2, NE>;
-        let d = decode::<C<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
+        let d = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
             .map_err(|e| e.to_string())?;
         let EncoderInput::Image(px) = self.e.input else {
             return Err("the CNN encoder reads an image".into());

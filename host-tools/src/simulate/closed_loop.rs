@@ -5,7 +5,7 @@ use super::baseline::{Baseline, BaselineState, baseline_options};
 use super::{Run, RunOptions, SimError, StrategyKind, Trial, TrialResult};
 use crate::task::Task;
 use crate::tfw::dispatch::{
-    CNN_C, CNN_C1, CNN_K, HorizonVisitor, ModelVisitor, dispatch, with_horizon,
+    CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
 use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, TfwFile};
 use cpu_time::ThreadTime;
@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use std::time::Instant;
 use tfstl::controller::{ControllerState, Strategy};
 use tfstl::dynamics::Dynamics;
-use tfstl::encoder::{Cnn, CnnScratch, InitStateTape, MlpEncoder, MlpEncoderTape};
+use tfstl::encoder::{CnnScratch, InitStateTape, MlpEncoder, MlpEncoderTape};
 use tfstl::model::{EnvEncoder, Model, NU, NX};
 use tfstl::nn::LstmState;
 use tfstl::robustness::{TrajectoryBuffers, robustness};
@@ -130,15 +130,7 @@ impl ModelVisitor for V<'_> {
     >(
         self,
     ) -> Out {
-        type C<
-            'a,
-            const S: usize,
-            const S1: usize,
-            const SP: usize,
-            const S2: usize,
-            const NE: usize,
-        > = Cnn<'a, CNN_C, S, CNN_C1, CNN_K, S1, SP, S2, NE>;
-        let d = decode::<C<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
+        let d = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
             .map_err(|e| e.to_string())?;
         let task = self.ctx.task;
         let input = |t: &Trial| -> Result<Box<[[[f32; S]; S]; CNN_C]>, String> {

@@ -13,6 +13,17 @@ pub const CNN_C: usize = 4;
 pub const CNN_C1: usize = 4;
 /// Kernel size of the supported CNN.
 pub const CNN_K: usize = 8;
+
+/// The runtime's CNN encoder view at the supported channels and kernel, on `S × S` images
+/// (conv1 side `S1`, pool side `SP`, conv2 side `S2`, code `NE`).
+pub type HostCnn<
+    'a,
+    const S: usize,
+    const S1: usize,
+    const SP: usize,
+    const S2: usize,
+    const NE: usize,
+> = tfstl::encoder::Cnn<'a, CNN_C, S, CNN_C1, CNN_K, S1, SP, S2, NE>;
 /// Supported hidden sizes.
 pub const HIDDEN: [usize; 3] = [32, 64, 128];
 /// Supported horizons `T` (control steps per episode) of closed-loop runs.

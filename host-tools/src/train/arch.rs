@@ -4,7 +4,7 @@
 
 use super::TrainError;
 use crate::task::{Env, TASK_CAP, TASK_NS, TASK_NT, Task};
-use tfstl::encoder::{Cnn, CnnParams, CnnScratch, MlpEncoder, MlpEncoderParams, MlpEncoderTape};
+use tfstl::encoder::{CnnParams, CnnScratch, MlpEncoder, MlpEncoderParams, MlpEncoderTape};
 use tfstl::model::{EnvEncoder, Model, ModelConfig, ModelParams};
 use tfstl::weights::{BlobEncoder, EncoderLayout};
 
@@ -102,12 +102,8 @@ impl<const NE: usize> TrainEncoder<NE> for Mlp<NE> {
     }
 }
 
-/// Image channels of the paper's CNN.
-pub const CNN_C: usize = 4;
-/// Conv1 output channels.
-pub const CNN_C1: usize = 4;
-/// Kernel size.
-pub const CNN_K: usize = 8;
+use crate::tfw::dispatch::HostCnn;
+pub use crate::tfw::dispatch::{CNN_C, CNN_C1, CNN_K};
 
 /// The paper's CNN over a `4 × S × S` rendered image (conv1 side `S1`, pool side `SP`, code
 /// side `S2`, `NE = S2²`).
@@ -119,7 +115,7 @@ impl<const S: usize, const S1: usize, const SP: usize, const S2: usize, const NE
     type Params = CnnParams<CNN_C, CNN_C1, CNN_K>;
     type Input = Box<[[[u8; S]; S]; CNN_C]>;
     type Tape = Box<CnnScratch<CNN_C1, S1, SP>>;
-    type View<'a> = Cnn<'a, CNN_C, S, CNN_C1, CNN_K, S1, SP, S2, NE>;
+    type View<'a> = HostCnn<'a, S, S1, SP, S2, NE>;
     const IMAGE: u16 = S as u16;
 
     fn zeros() -> Self::Params {
