@@ -1,60 +1,10 @@
 //! `tfstl demos generate | import | plot` driven as a user would: files written, byte-identical
 //! reruns, PNG output, and one stderr line with exit status 2 for every kind of bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
 
-fn tfstl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tfstl"))
-        .args(args)
-        .output()
-        .expect("run tfstl")
-}
-
-/// A temporary folder, removed on drop.
-struct TmpDir(PathBuf);
-
-impl TmpDir {
-    fn new(tag: &str) -> TmpDir {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let k = N.fetch_add(1, Ordering::Relaxed);
-        let p =
-            std::env::temp_dir().join(format!("tfstl-cli-demos-{}-{k}-{tag}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).expect("mkdir");
-        TmpDir(p)
-    }
-
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TmpDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8(o.stderr.clone()).expect("utf-8")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8(o.stdout.clone()).expect("utf-8")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = tfstl(args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
-    assert_eq!(stderr(&o), "");
-    stdout(&o)
-}
+mod common;
+use common::{TmpDir, ok, s, stderr, stdout, tfstl};
 
 /// Exit 2, exactly one `error: ` line on stderr containing every `want`, no panic.
 fn fails(args: &[&str], want: &[&str]) -> String {

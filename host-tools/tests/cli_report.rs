@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{Tmp, fails, stderr, stdout, tfstl};
+use common::{Tmp, TmpDir, fails, stderr, stdout, tfstl};
 use std::path::Path;
 
 /// A markdown table: header and rows of trimmed cells.
@@ -94,7 +94,7 @@ fn numeric(t: &Md, names: &[&str]) {
 
 #[test]
 fn quick_report_is_complete_and_well_formed() {
-    let dir = Tmp::new("report");
+    let dir = TmpDir::new("report");
     let o = tfstl(&["report", "--out", dir.path(), "--quick", "--threads", "2"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(stdout(&o).contains("report.md"));

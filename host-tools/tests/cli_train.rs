@@ -4,44 +4,9 @@
 //! uninterrupted one; bad configs and bad demonstrations give one stderr line and exit 2.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-fn tfstl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tfstl"))
-        .args(args)
-        .output()
-        .expect("run tfstl")
-}
-
-/// A temporary folder, removed on drop.
-struct TmpDir(PathBuf);
-
-impl TmpDir {
-    fn new(tag: &str) -> TmpDir {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let k = N.fetch_add(1, Ordering::Relaxed);
-        let p =
-            std::env::temp_dir().join(format!("tfstl-cli-train-{}-{k}-{tag}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).expect("mkdir");
-        TmpDir(p)
-    }
-
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TmpDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
+mod common;
+use common::{TmpDir, s, tfstl};
 
 fn demos_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/demos/coverage")

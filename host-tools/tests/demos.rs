@@ -3,7 +3,6 @@
 //! the file, line and reason, and the standardisation matches an independent computation.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use tfstl::dynamics::Dynamics;
 use tfstl::rng::Rng;
 use tfstl_tools::demos::driver::Scene;
@@ -11,27 +10,11 @@ use tfstl_tools::demos::index::{Meta, Origin, read_index, write_dir};
 use tfstl_tools::demos::{Demo, DemoError, GenerateOptions, csv, generate, load, stats};
 use tfstl_tools::task::{NU, NX, Task};
 
+mod common;
+use common::TmpDir;
+
 /// Relative tolerance of the f64-accumulated standardisation against a two-pass reference.
 const STATS_TOL: f64 = 1e-5;
-
-/// A temporary folder, removed on drop.
-struct TmpDir(PathBuf);
-
-impl TmpDir {
-    fn new(tag: &str) -> TmpDir {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let k = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!("tfstl-demos-{}-{k}-{tag}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        TmpDir(p)
-    }
-}
-
-impl Drop for TmpDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn opts(seed: u64, count: usize) -> GenerateOptions {
     GenerateOptions {
