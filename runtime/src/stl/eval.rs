@@ -209,7 +209,7 @@ impl<'a> Workspace<'a> {
 /// let x = [0.0, 1.0, 0.25];
 /// let rho = f.robustness(Signals::new(&x, 3)?, Mode::Exact, &mut scratch.workspace())?;
 /// assert_eq!(rho, 0.5);
-/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// # Ok::<(), Box<dyn core::error::Error>>(())
 /// ```
 pub struct StlScratch<const CAP: usize, const N: usize> {
     traces: [[[f32; N]; CAP]; 2],
