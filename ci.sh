@@ -7,6 +7,21 @@ cd "$(dirname "$0")"
 step() { printf '\n==> %s\n' "$*"; }
 start=$(date +%s)
 
+# Disk: a CI machine can be short of space (a full run with debug info took 8.6 GB). The tests do
+# not need debug info and a one-off build does not need incremental caches; with them off a run
+# needs about FOOTPRINT. Where the checkout's disk still has less than that free, the build goes
+# to memory (tmpfs) when it has room; CARGO_TARGET_DIR set by the caller wins.
+export CARGO_INCREMENTAL=0
+for p in DEV TEST RELEASE BENCH; do export "CARGO_PROFILE_${p}_DEBUG=0"; done
+need_mib=6144
+free_mib() { df -Pm "$1" 2>/dev/null | awk 'NR == 2 { print $4 }'; }
+step "disk: $(free_mib .) MiB free here, $(free_mib /dev/shm || echo 0) MiB in /dev/shm"
+if [ -z "${CARGO_TARGET_DIR:-}" ] && [ "$(free_mib .)" -lt "$need_mib" ] \
+  && [ "$(free_mib /dev/shm || echo 0)" -ge "$need_mib" ]; then
+  export CARGO_TARGET_DIR=/dev/shm/tfstl-ci-target
+  echo "under $need_mib MiB free: building in $CARGO_TARGET_DIR"
+fi
+
 step "toolchain"
 if ! rustup target list --installed | grep -qx thumbv7em-none-eabihf; then
   rustup target add thumbv7em-none-eabihf
@@ -29,6 +44,12 @@ cargo build -p tfstl --target thumbv7em-none-eabihf --release --locked
 
 step "cargo doc (warnings denied)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+
+# The remaining steps build release only; where space is short, give the debug build back.
+if [ "$(free_mib "${CARGO_TARGET_DIR:-target}")" -lt 4096 ]; then
+  step "disk: $(free_mib "${CARGO_TARGET_DIR:-target}") MiB free, removing the debug build"
+  rm -rf "${CARGO_TARGET_DIR:-target}/debug"
+fi
 
 step "firmware: QEMU (qemu-system-arm) for the emulated Cortex-M4F"
 if ! command -v qemu-system-arm >/dev/null 2>&1; then

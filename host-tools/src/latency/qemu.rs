@@ -299,6 +299,26 @@ fn host_results<const NH: usize, const NE: usize>(
     Ok((out, d.model.config.dynamics.dt))
 }
 
+/// The firmware workspace's target directory as cargo resolves it (`CARGO_TARGET_DIR`, config),
+/// `<firmware>/target` when cargo cannot say.
+fn target_dir(fw: &Path) -> PathBuf {
+    Command::new("cargo")
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(fw)
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| serde_json::from_slice::<serde_json::Value>(&o.stdout).ok())
+        .and_then(|v| v["target_directory"].as_str().map(PathBuf::from))
+        .unwrap_or_else(|| fw.join("target"))
+}
+
 fn absolute(p: &Path) -> Result<PathBuf, LatencyError> {
     std::fs::canonicalize(p).map_err(|e| LatencyError::Io(format!("{}", p.display()), e))
 }
@@ -360,7 +380,9 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
             out.status
         )));
     }
-    let elf = fw.join("target/thumbv7em-none-eabihf/release").join(&bin);
+    let elf = target_dir(&fw)
+        .join("thumbv7em-none-eabihf/release")
+        .join(&bin);
     let bytes =
         std::fs::read(&elf).map_err(|e| LatencyError::Io(format!("{}", elf.display()), e))?;
     let secs =
