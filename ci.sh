@@ -9,11 +9,11 @@ start=$(date +%s)
 
 # Disk: a CI machine can be short of space (a full run with debug info took 8.6 GB). The tests do
 # not need debug info and a one-off build does not need incremental caches; with them off a run
-# needs about FOOTPRINT. Where the checkout's disk still has less than that free, the build goes
+# peaked at 1.2 GB (2026-12-13). Where the checkout's disk still has less than that free, the build goes
 # to memory (tmpfs) when it has room; CARGO_TARGET_DIR set by the caller wins.
 export CARGO_INCREMENTAL=0
 for p in DEV TEST RELEASE BENCH; do export "CARGO_PROFILE_${p}_DEBUG=0"; done
-need_mib=6144
+need_mib=3072
 free_mib() { df -Pm "$1" 2>/dev/null | awk 'NR == 2 { print $4 }'; }
 step "disk: $(free_mib .) MiB free here, $(free_mib /dev/shm || echo 0) MiB in /dev/shm"
 if [ -z "${CARGO_TARGET_DIR:-}" ] && [ "$(free_mib .)" -lt "$need_mib" ] \
@@ -46,7 +46,7 @@ step "cargo doc (warnings denied)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 
 # The remaining steps build release only; where space is short, give the debug build back.
-if [ "$(free_mib "${CARGO_TARGET_DIR:-target}")" -lt 4096 ]; then
+if [ "$(free_mib "${CARGO_TARGET_DIR:-target}")" -lt 2048 ]; then
   step "disk: $(free_mib "${CARGO_TARGET_DIR:-target}") MiB free, removing the debug build"
   rm -rf "${CARGO_TARGET_DIR:-target}/debug"
 fi
