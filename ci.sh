@@ -13,7 +13,7 @@ start=$(date +%s)
 # to memory (tmpfs) when it has room; CARGO_TARGET_DIR set by the caller wins.
 export CARGO_INCREMENTAL=0
 for p in DEV TEST RELEASE BENCH; do export "CARGO_PROFILE_${p}_DEBUG=0"; done
-need_mib=3072
+need_mib=${TFSTL_CI_NEED_MIB:-3072}
 free_mib() { df -Pm "$1" 2>/dev/null | awk 'NR == 2 { print $4 }'; }
 step "disk: $(free_mib .) MiB free here, $(free_mib /dev/shm || echo 0) MiB in /dev/shm"
 if [ -z "${CARGO_TARGET_DIR:-}" ] && [ "$(free_mib .)" -lt "$need_mib" ] \

@@ -6,7 +6,7 @@ mod common;
 use common::Rng;
 use common::*;
 use proptest::prelude::*;
-use tfstl::nn::kernel::{LANES, dot, gemv_acc};
+use tfstl::nn::kernel::{LANES, dot, gemv_acc, gemv_t, gemv_t_with};
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
     ParamSet, act,
@@ -370,6 +370,30 @@ proptest! {
                 want += w[i * no + o] * x[i];
             }
             prop_assert_eq!(got[o].to_bits(), want.to_bits());
+        }
+    }
+
+    /// `gemv_t` is, output by output, bit-equal to `dot` of the weight row with `dy`
+    /// (odd and even output counts: rows are processed in pairs).
+    #[test]
+    fn gemv_t_is_a_dot_per_row(
+        (ni, no, w, dy) in (0usize..9, 0usize..40).prop_flat_map(|(ni, no)| (
+            Just(ni), Just(no),
+            prop::collection::vec(-10.0f32..10.0, ni * no),
+            prop::collection::vec(-10.0f32..10.0, no),
+        ))
+    ) {
+        let mut got = vec![f32::NAN; ni];
+        gemv_t(&mut got, &w, &dy);
+        let mut paired = vec![f32::NAN; ni];
+        gemv_t_with(&mut paired, &w, &dy, true);
+        let mut single = vec![f32::NAN; ni];
+        gemv_t_with(&mut single, &w, &dy, false);
+        for i in 0..ni {
+            let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy) };
+            prop_assert_eq!(got[i].to_bits(), want.to_bits());
+            prop_assert_eq!(paired[i].to_bits(), want.to_bits());
+            prop_assert_eq!(single[i].to_bits(), want.to_bits());
         }
     }
 

@@ -62,12 +62,41 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
 /// `dx`). Each sum is a [`dot`].
 #[inline]
 pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
+    gemv_t_with(dx, w, dy, PAIRED_ROWS);
+}
+
+/// Whether [`gemv_t`] takes two weight rows per pass over `dy`: on 32-bit Arm that saves the
+/// reloads of `dy` (−6 % instructions in a backward rollout under QEMU); on the host the
+/// row-by-row loop vectorises better (the paired loop was 25 % slower in criterion). The bits
+/// are the same either way.
+const PAIRED_ROWS: bool = cfg!(target_arch = "arm");
+
+/// [`gemv_t`] with the row pairing chosen by the caller (`paired` false: one [`dot`] per row),
+/// so tests on any target can check both paths against `dot`.
+#[doc(hidden)]
+#[inline]
+pub fn gemv_t_with(dx: &mut [f32], w: &[f32], dy: &[f32], paired: bool) {
     debug_assert_eq!(w.len(), dx.len() * dy.len());
     if dy.is_empty() {
         dx.fill(0.0);
         return;
     }
-    for (d, row) in dx.iter_mut().zip(w.chunks_exact(dy.len())) {
+    let mut rows = w.chunks_exact(dy.len());
+    if !paired {
+        for (d, row) in dx.iter_mut().zip(rows) {
+            *d = dot(row, dy);
+        }
+        return;
+    }
+    // Two rows at a time share the loads of `dy`; each row's sum is still exactly `dot`'s.
+    let (pairs, rest) = dx.as_chunks_mut::<2>();
+    for d in pairs {
+        let (Some(r0), Some(r1)) = (rows.next(), rows.next()) else {
+            return;
+        };
+        (d[0], d[1]) = dot2(r0, r1, dy);
+    }
+    for (d, row) in rest.iter_mut().zip(rows) {
         *d = dot(row, dy);
     }
 }
@@ -109,9 +138,38 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
             s[l] += xa[l] * xb[l];
         }
     }
-    let mut r = ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]));
+    let mut r = lane_sum(&s);
     for (&x, &y) in ra.iter().zip(rb) {
         r += x * y;
     }
     r
+}
+
+/// `(dot(a0, b), dot(a1, b))`, bit for bit, with one pass over `b`.
+#[inline]
+fn dot2(a0: &[f32], a1: &[f32], b: &[f32]) -> (f32, f32) {
+    debug_assert!(a0.len() == b.len() && a1.len() == b.len());
+    let (c0, r0) = a0.as_chunks::<LANES>();
+    let (c1, r1) = a1.as_chunks::<LANES>();
+    let (cb, rb) = b.as_chunks::<LANES>();
+    let mut s = [0.0f32; LANES];
+    let mut t = [0.0f32; LANES];
+    for ((x0, x1), xb) in c0.iter().zip(c1).zip(cb) {
+        for l in 0..LANES {
+            s[l] += x0[l] * xb[l];
+            t[l] += x1[l] * xb[l];
+        }
+    }
+    let (mut p, mut q) = (lane_sum(&s), lane_sum(&t));
+    for ((&x0, &x1), &y) in r0.iter().zip(r1).zip(rb) {
+        p += x0 * y;
+        q += x1 * y;
+    }
+    (p, q)
+}
+
+/// The fixed tree of [`dot`]'s partial sums.
+#[inline]
+fn lane_sum(s: &[f32; LANES]) -> f32 {
+    ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]))
 }
