@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::{env, fs};
 use tfstl::encoder::{MlpEncoder, MlpEncoderTape};
 use tfstl::weights::{AlignedBlob, decode};
-use tfstl_episodes::fixed::{self, CAP, FwState, FwWork, NP, NS, NT};
+use tfstl_episodes::fixed::{self, CAP, FwState, NP, NS, NT};
 use tfstl_episodes::{Episode, NoProbe, run_episode};
 
 fn blob_path(root: &Path, default: &str, var: &str) -> PathBuf {
@@ -40,7 +40,6 @@ fn expected<const NH: usize, const NE: usize>(
         });
     let model = decoded.model;
     let mut st = Box::new(FwState::<NH>::new());
-    let mut work = Box::new(FwWork::new());
     let mut scratch = MlpEncoderTape::<NE>::zeros();
     let mut src = format!("/// Host results for `{name}` ({}).\n", path.display());
     writeln!(
@@ -50,15 +49,7 @@ fn expected<const NH: usize, const NE: usize>(
     )
     .unwrap();
     for (i, ep) in episodes.iter().enumerate() {
-        let r = run_episode(
-            &model,
-            ep,
-            &[ep.x_cov],
-            &mut scratch,
-            &mut st,
-            &mut work,
-            &mut NoProbe,
-        );
+        let r = run_episode(&model, ep, &[ep.x_cov], &mut scratch, &mut st, &mut NoProbe);
         match r {
             Ok(r) => writeln!(
                 src,

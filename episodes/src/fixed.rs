@@ -5,7 +5,7 @@
 //! script reads these paths and can be overridden with `TFSTL_FW_BLOB_H32` /
 //! `TFSTL_FW_BLOB_H128`.
 
-use crate::{Episode, Work};
+use crate::Episode;
 use core::f32::consts::FRAC_PI_2;
 use tfstl::controller::{ControllerState, Strategy};
 use tfstl::encoder::{MlpEncoder, MlpEncoderTape};
@@ -25,16 +25,12 @@ pub const T: usize = 55;
 pub const N: usize = T + 1;
 /// Disturbance-sample capacity (largest `M`).
 pub const M: usize = 4;
-/// STL workspace rows for exact robustness: nodes + 5 (`tfstl::stl::workspace_floats`' docs).
-pub const W: usize = CAP + 5;
 
 /// A firmware model: MLP encoder over `[x_cov]`, hidden size `NH`, code size `NE`.
 pub type FwModel<'a, const NH: usize, const NE: usize> =
     Model<'a, MlpEncoder<'a, NP, NE>, NH, NE, CAP, NS, NT>;
 /// The controller state of a firmware model.
 pub type FwState<const NH: usize> = ControllerState<NX, NU, NH, T, N, M, NS, CAP>;
-/// Episode buffers.
-pub type FwWork = Work<N, NS, W>;
 /// Encoder scratch.
 pub type FwScratch<const NE: usize> = MlpEncoderTape<NE>;
 

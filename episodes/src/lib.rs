@@ -17,7 +17,7 @@ use tfstl::controller::{ControllerState, StepError, StepReport, Strategy};
 use tfstl::dynamics::Dynamics;
 use tfstl::model::{EnvEncoder, Model, NU, NX, ResetError};
 use tfstl::rng::Rng;
-use tfstl::stl::{Mode, SignalError, Signals, StlError, Workspace};
+use tfstl::robustness::RobustnessError;
 
 /// One closed-loop episode: environment, initial state, controller and seeds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,7 +100,7 @@ pub struct EpisodeResult {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum EpisodeError {
-    /// More steps than the controller state or the work buffers hold.
+    /// More steps than the controller state holds.
     TooManySteps,
     /// The controller could not be reset.
     Reset(ResetError),
@@ -111,10 +111,8 @@ pub enum EpisodeError {
         /// Why.
         error: StepError,
     },
-    /// The trajectory's signals could not be evaluated.
-    Signals(SignalError),
-    /// Its robustness could not be evaluated.
-    Robustness(StlError),
+    /// The trajectory's robustness could not be evaluated.
+    Robustness(RobustnessError),
 }
 
 impl fmt::Display for EpisodeError {
@@ -123,45 +121,12 @@ impl fmt::Display for EpisodeError {
             EpisodeError::TooManySteps => f.write_str("episode longer than the buffers"),
             EpisodeError::Reset(e) => write!(f, "reset: {e}"),
             EpisodeError::Step { t, error } => write!(f, "step {t}: {error}"),
-            EpisodeError::Signals(e) => write!(f, "signals: {e}"),
             EpisodeError::Robustness(e) => write!(f, "robustness: {e}"),
         }
     }
 }
 
 impl core::error::Error for EpisodeError {}
-
-/// Caller-owned buffers of an episode (`static`-friendly): the realised trajectory of up to
-/// `N` states, its `NS` signals, and `W` rows of `N` floats of STL workspace (`W` ≥ formula
-/// nodes + 5 for exact robustness: `Formula::robustness` needs
-/// `(nodes + 5) · n` floats).
-pub struct Work<const N: usize, const NS: usize, const W: usize> {
-    traj: [[f32; NX]; N],
-    sig: [[f32; N]; NS],
-    ws: [[f32; N]; W],
-}
-
-impl<const N: usize, const NS: usize, const W: usize> Work<N, NS, W> {
-    /// Zeroed buffers.
-    pub const fn new() -> Self {
-        Work {
-            traj: [[0.0; NX]; N],
-            sig: [[0.0; N]; NS],
-            ws: [[0.0; N]; W],
-        }
-    }
-
-    /// The realised trajectory of the last episode (`steps + 1` states).
-    pub fn trajectory(&self, len: usize) -> &[[f32; NX]] {
-        &self.traj[..len.min(N)]
-    }
-}
-
-impl<const N: usize, const NS: usize, const W: usize> Default for Work<N, NS, W> {
-    fn default() -> Self {
-        Self::new()
-    }
-}
 
 /// Runs `ep` with `model`: reset (encoder input `input`), then `ep.steps` controller steps in
 /// closed loop with the plant `x' = f(x, actuate(u, w))`, `w ~ N(0, σ²)` from `ep.plant_seed`.
@@ -176,14 +141,12 @@ pub fn run_episode<
     const T: usize,
     const N: usize,
     const M: usize,
-    const W: usize,
 >(
     model: &Model<'_, E, NH, NE, CAP, NS, NT>,
     ep: &Episode,
     input: &E::Input,
     scratch: &mut E::Scratch,
     st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
-    work: &mut Work<N, NS, W>,
     probe: &mut P,
 ) -> Result<EpisodeResult, EpisodeError> {
     let k = ep.steps as usize;
@@ -209,7 +172,6 @@ pub fn run_episode<
     };
     let mut x = ep.x0;
     for t in 0..k {
-        work.traj[t] = x;
         hash.f32s(&x);
         probe.before_step(t as u16);
         let step = ctl.step(st, &x);
@@ -228,22 +190,10 @@ pub fn run_episode<
         let w: [f32; NU] = core::array::from_fn(|i| std[i] * rng.gaussian());
         x = plant.step(&x, &plant.actuate(&u, &w));
     }
-    work.traj[k] = x;
     hash.f32s(&x);
     result.hash = hash.finish();
-    let n = k + 1;
-    let signals = st.signals();
-    let ns = signals.len();
-    let sig = &mut work.sig.as_flattened_mut()[..ns * n];
-    signals
-        .eval_states(&work.traj[..n], sig)
-        .map_err(EpisodeError::Signals)?;
-    let s = Signals::new(sig, n).map_err(EpisodeError::Robustness)?;
-    let mut ws = Workspace::new(work.ws.as_flattened_mut(), &mut []);
-    result.rho = model
-        .config
-        .formula
-        .robustness(s, Mode::Exact, &mut ws)
+    result.rho = ctl
+        .episode_robustness(st, &[x])
         .map_err(EpisodeError::Robustness)?;
     Ok(result)
 }

@@ -24,7 +24,7 @@ use static_cell::StaticCell;
 use tfstl::controller::StepError;
 use tfstl::encoder::MlpEncoder;
 use tfstl::model::ResetError;
-use tfstl_episodes::fixed::{CAP, FwModel, FwScratch, FwState, FwWork, NP, NS, NT};
+use tfstl_episodes::fixed::{CAP, FwModel, FwScratch, FwState, NP, NS, NT};
 use tfstl_episodes::{Episode, EpisodeError, Probe, StepInfo, StrategyName, run_episode};
 
 /// One firmware variant: its name, blob, episodes and the host's results for them.
@@ -78,7 +78,6 @@ impl core::fmt::Display for EpisodeErrorLine<'_> {
                 _ => write!(f, "step {t}: controller not ready"),
             },
             EpisodeError::TooManySteps => f.write_str("episode longer than the buffers"),
-            EpisodeError::Signals(e) => write!(f, "signals: {e}"),
             EpisodeError::Robustness(e) => write!(f, "robustness: {e}"),
             _ => f.write_str("episode failed"),
         }
@@ -98,7 +97,6 @@ pub fn run<const NH: usize, const NE: usize>(
     v: &Variant,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
     st: &'static mut FwState<NH>,
-    work: &'static mut FwWork,
     scratch: &'static mut FwScratch<NE>,
 ) -> ! {
     crate::stack::paint();
@@ -160,7 +158,7 @@ pub fn run<const NH: usize, const NE: usize>(
             clock: &clock,
             start: 0,
         };
-        match run_episode(model, ep, &[ep.x_cov], scratch, st, work, &mut probe) {
+        match run_episode(model, ep, &[ep.x_cov], scratch, st, &mut probe) {
             Ok(r) => {
                 let want = v.expected.get(i);
                 let same = want.is_some_and(|w| {

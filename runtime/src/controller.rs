@@ -20,8 +20,9 @@ use crate::dynamics::{Dynamics, StateError};
 use crate::nn::LstmState;
 use crate::policy::Policy;
 use crate::rng::Rng;
+use crate::robustness::{RobustnessError, robustness};
 use crate::rollout::{Rollout, Start};
-use crate::stl::{Formula, SignalSet};
+use crate::stl::{Formula, Mode, SignalSet};
 use core::fmt;
 
 /// How controls are chosen.
@@ -247,6 +248,24 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         st.rng = RngSlot::Seeded(Rng::new(seed));
         st.t = 0;
         st.ready = true;
+    }
+
+    /// Exact ρ(0) of the states consumed so far followed by `tail` (for a finished episode:
+    /// the state the last control led to), evaluated in `st`'s own adaptation buffers, so
+    /// scoring an episode needs no RAM of its own. Call between steps or after the episode.
+    pub fn episode_robustness<const T: usize, const N: usize, const M: usize, const NS: usize>(
+        &self,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        tail: &[[f32; NX]],
+    ) -> Result<f32, RobustnessError> {
+        robustness(
+            self.formula,
+            &st.signals,
+            st.history.get(..st.t).unwrap_or(&st.history),
+            tail,
+            Mode::Exact,
+            &mut st.buf.traj,
+        )
     }
 
     /// Consumes the current state `x_t` and returns the control `u_t`.

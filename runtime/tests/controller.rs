@@ -139,3 +139,41 @@ fn bad_states_are_errors_with_a_safe_fallback() {
     assert_eq!(r.t, 0);
     assert!(r.adapt.is_some());
 }
+
+/// `episode_robustness` scores the consumed states plus a tail in the state's own buffers, bit
+/// for bit what fresh buffers give for the whole trajectory — mid-episode and at the end, after
+/// adaptation has used those buffers.
+#[test]
+fn episode_robustness_is_the_trajectory_robustness() {
+    use tfstl::robustness::{TrajectoryBuffers, robustness};
+    use tfstl::stl::Mode;
+    let w = Weights::random(5);
+    let policy = w.policy();
+    let formula = formula();
+    let signals = signals();
+    let ctl = Controller {
+        policy: &policy,
+        dynamics: &Bicycle::PAPER,
+        formula: &formula,
+        strategy: Strategy::TfStar(3),
+        adapt: AdaptConfig {
+            samples: 2,
+            ..Default::default()
+        },
+    };
+    let mut st = Box::new(State::new());
+    ctl.reset(&mut st, &lstm_state(3), &signals, 9);
+    let mut fresh = Box::new(TrajectoryBuffers::<NX, N, NS, CAP>::new());
+    let mut x = x0();
+    let mut xs = vec![x];
+    for t in 0..T {
+        let (u, _) = ctl.step(&mut st, &x).unwrap();
+        x = Bicycle::PAPER.step(&x, &u);
+        xs.push(x);
+        if t % 17 == 3 || t == T - 1 {
+            let got = ctl.episode_robustness(&mut st, &[x]).unwrap();
+            let want = robustness(&formula, &signals, &[], &xs, Mode::Exact, &mut fresh).unwrap();
+            assert_eq!(got.to_bits(), want.to_bits(), "after {} steps", t + 1);
+        }
+    }
+}

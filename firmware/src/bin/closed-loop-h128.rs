@@ -5,14 +5,13 @@
 use cortex_m_rt::entry;
 use static_cell::{ConstStaticCell, StaticCell};
 use tfstl_episodes::fixed::h128::{EPISODES, NE, NH};
-use tfstl_episodes::fixed::{FwModel, FwScratch, FwState, FwWork};
+use tfstl_episodes::fixed::{FwModel, FwScratch, FwState};
 use tfstl_firmware::closed_loop::{Variant, run};
 use tfstl_firmware::{blobs, expected};
 
 static MODEL: StaticCell<FwModel<'static, NH, NE>> = StaticCell::new();
 // `new()` is all zero bytes: the state lands in .bss, costing no flash.
 static STATE: ConstStaticCell<FwState<NH>> = ConstStaticCell::new(FwState::new());
-static WORK: ConstStaticCell<FwWork> = ConstStaticCell::new(FwWork::new());
 static SCRATCH: ConstStaticCell<FwScratch<NE>> = ConstStaticCell::new(FwScratch::zeros());
 
 #[entry]
@@ -23,5 +22,5 @@ fn main() -> ! {
         episodes: EPISODES,
         expected: expected::H128,
     };
-    run(&v, &MODEL, STATE.take(), WORK.take(), SCRATCH.take())
+    run(&v, &MODEL, STATE.take(), SCRATCH.take())
 }

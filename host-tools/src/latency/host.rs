@@ -15,7 +15,7 @@ use tfstl::encoder::{MlpEncoder, MlpEncoderTape, PaperCnn, PaperCnnScratch};
 use tfstl::model::{EnvEncoder, Model, NU, NX};
 use tfstl::rng::Rng;
 use tfstl::weights::{AlignedBlob, BlobEncoder, Header, decode, encoder_kind};
-use tfstl_episodes::{Episode, Probe, StepInfo, StrategyName, Work, run_episode};
+use tfstl_episodes::{Episode, Probe, StepInfo, StrategyName, run_episode};
 
 /// Formula capacity of the host's decoder.
 pub const CAP: usize = 32;
@@ -27,7 +27,6 @@ pub const NT: usize = 8;
 pub const MAX_SAMPLES: usize = 16;
 const T: usize = 55;
 const N: usize = T + 1;
-const W: usize = CAP + 5;
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -230,7 +229,6 @@ where
                             core_affinity::set_for_current(c);
                         }
                         let mut st: Box<HostState<NH>> = Box::new(ControllerState::new());
-                        let mut work: Box<Work<N, NS, W>> = Box::new(Work::new());
                         let mut sc = scratch();
                         let mut timer = Timer {
                             start: Instant::now(),
@@ -241,7 +239,7 @@ where
                         };
                         for ep in episodes.iter().skip(w).step_by(workers) {
                             let inp = input(ep);
-                            run_episode(model, ep, &inp, &mut sc, &mut st, &mut work, &mut timer)
+                            run_episode(model, ep, &inp, &mut sc, &mut st, &mut timer)
                                 .map_err(|e| e.to_string())?;
                         }
                         Ok::<Timer, String>(timer)

@@ -12,7 +12,7 @@ use std::process::Command;
 use tfstl::controller::Strategy;
 use tfstl::encoder::{MlpEncoder, MlpEncoderTape};
 use tfstl::weights::{AlignedBlob, decode, encoder_kind};
-use tfstl_episodes::fixed::{self, CAP, FwState, FwWork, NP, NS, NT};
+use tfstl_episodes::fixed::{self, CAP, FwState, NP, NS, NT};
 use tfstl_episodes::{Episode, NoProbe, StrategyName, run_episode};
 
 /// What to run.
@@ -278,7 +278,6 @@ fn host_results<const NH: usize, const NE: usize>(
     let d = decode::<MlpEncoder<'_, NP, NE>, NH, NE, CAP, NS, NT>(blob.bytes())
         .map_err(|e| LatencyError::Weights(format!("blob: {e}")))?;
     let mut st = Box::new(FwState::<NH>::new());
-    let mut work = Box::new(FwWork::new());
     let mut scratch = MlpEncoderTape::<NE>::zeros();
     let out = episodes
         .iter()
@@ -289,7 +288,6 @@ fn host_results<const NH: usize, const NE: usize>(
                 &[ep.x_cov],
                 &mut scratch,
                 &mut st,
-                &mut work,
                 &mut NoProbe,
             )
             .ok()

@@ -375,93 +375,85 @@ mod tests {
         (l, h)
     }
 
-    #[test]
-    fn plan_gradient_matches_finite_differences() {
-        let (f, s) = spec();
+    type TestState = BaselineState<NH, T, N, NS, CAP>;
+
+    /// Runs `f` on the baseline over [`fixture`]'s policy and the paper's bicycle, with a state
+    /// reset at the zero LSTM state.
+    fn with_baseline(f: impl FnOnce(&Baseline<'_, '_, Bicycle, NH, CAP, NS>, &mut TestState)) {
+        let (formula, signals) = spec();
         let (lp, hp) = fixture();
         let bike = Bicycle::PAPER;
-        let (lo, hi) = bike.control_bounds();
+        let (u_lo, u_hi) = bike.control_bounds();
         let policy = Policy {
             lstm: lp.view(),
             head: hp.view(),
             input: Standardise::IDENTITY,
-            u_lo: lo,
-            u_hi: hi,
+            u_lo,
+            u_hi,
         };
         let b = Baseline {
             rollout: Rollout {
                 policy: &policy,
                 dynamics: &bike,
             },
-            formula: &f,
-            signals: &s,
+            formula: &formula,
+            signals: &signals,
             options: baseline_options(),
         };
-        let mut st: BaselineState<NH, T, N, NS, CAP> = BaselineState::new();
+        let mut st = TestState::new();
         b.reset(&mut st, &LstmState::zeros());
-        let x0 = [0.0, 0.0, 1.0, 1.0];
-        st.history.push(x0);
-        let plan: Vec<[f32; NU]> = (0..T)
-            .map(|k| [0.5 - 0.1 * k as f32, 0.2 - 0.03 * k as f32])
-            .collect();
-        let mut g = vec![[0.0; NU]; T];
-        b.value_grad(&mut st, &x0, &plan, &mut g).unwrap();
-        let h = 1e-3f32;
-        for k in 0..T {
-            for i in 0..NU {
-                let mut p = plan.clone();
-                p[k][i] += h;
-                let up = b.value(&mut st, &x0, &p).unwrap();
-                p[k][i] -= 2.0 * h;
-                let dn = b.value(&mut st, &x0, &p).unwrap();
-                let fd = (up - dn) / (2.0 * h);
-                let err = (fd - g[k][i]).abs();
-                assert!(
-                    err <= FD_ABS + FD_REL * fd.abs(),
-                    "u[{k}][{i}]: analytic {} fd {fd}",
-                    g[k][i]
-                );
+        f(&b, &mut st);
+    }
+
+    #[test]
+    fn plan_gradient_matches_finite_differences() {
+        with_baseline(|b, st| {
+            let x0 = [0.0, 0.0, 1.0, 1.0];
+            st.history.push(x0);
+            let plan: Vec<[f32; NU]> = (0..T)
+                .map(|k| [0.5 - 0.1 * k as f32, 0.2 - 0.03 * k as f32])
+                .collect();
+            let mut g = vec![[0.0; NU]; T];
+            b.value_grad(st, &x0, &plan, &mut g).unwrap();
+            let h = 1e-3f32;
+            for k in 0..T {
+                for i in 0..NU {
+                    let mut p = plan.clone();
+                    p[k][i] += h;
+                    let up = b.value(st, &x0, &p).unwrap();
+                    p[k][i] -= 2.0 * h;
+                    let dn = b.value(st, &x0, &p).unwrap();
+                    let fd = (up - dn) / (2.0 * h);
+                    let err = (fd - g[k][i]).abs();
+                    assert!(
+                        err <= FD_ABS + FD_REL * fd.abs(),
+                        "u[{k}][{i}]: analytic {} fd {fd}",
+                        g[k][i]
+                    );
+                }
             }
-        }
+        });
     }
 
     #[test]
     fn a_violating_plan_is_improved_and_controls_stay_in_the_box() {
-        let (f, s) = spec();
-        let (lp, hp) = fixture();
-        let bike = Bicycle::PAPER;
-        let (lo, hi) = bike.control_bounds();
-        let policy = Policy {
-            lstm: lp.view(),
-            head: hp.view(),
-            input: Standardise::IDENTITY,
-            u_lo: lo,
-            u_hi: hi,
-        };
-        let b = Baseline {
-            rollout: Rollout {
-                policy: &policy,
-                dynamics: &bike,
-            },
-            formula: &f,
-            signals: &s,
-            options: baseline_options(),
-        };
-        let mut st: BaselineState<NH, T, N, NS, CAP> = BaselineState::new();
-        b.reset(&mut st, &LstmState::zeros());
-        let mut x = [0.0, 0.0, 1.0, 0.5];
-        let (u, r) = b.step(&mut st, &x).unwrap();
-        assert!(r.rho_before < 0.0, "{r:?}");
-        assert!(r.iterations > 0 && r.rho_after > r.rho_before, "{r:?}");
-        for p in std::iter::once(&u).chain(st.plan()) {
-            for i in 0..NU {
-                assert!(p[i] >= lo[i] && p[i] <= hi[i], "{p:?}");
+        with_baseline(|b, st| {
+            let bike = Bicycle::PAPER;
+            let (lo, hi) = bike.control_bounds();
+            let mut x = [0.0, 0.0, 1.0, 0.5];
+            let (u, r) = b.step(st, &x).unwrap();
+            assert!(r.rho_before < 0.0, "{r:?}");
+            assert!(r.iterations > 0 && r.rho_after > r.rho_before, "{r:?}");
+            for p in std::iter::once(&u).chain(st.plan()) {
+                for i in 0..NU {
+                    assert!(p[i] >= lo[i] && p[i] <= hi[i], "{p:?}");
+                }
             }
-        }
-        assert_eq!(st.plan().len(), T - 1);
-        x = bike.step(&x, &u);
-        let (_, r2) = b.step(&mut st, &x).unwrap();
-        // The shifted plan starts where the last optimisation ended.
-        assert!((r2.rho_before - r.rho_after).abs() < 1e-5, "{r:?} {r2:?}");
+            assert_eq!(st.plan().len(), T - 1);
+            x = bike.step(&x, &u);
+            let (_, r2) = b.step(st, &x).unwrap();
+            // The shifted plan starts where the last optimisation ended.
+            assert!((r2.rho_before - r.rho_after).abs() < 1e-5, "{r:?} {r2:?}");
+        });
     }
 }
