@@ -3,8 +3,7 @@
 mod closed_loop;
 
 use closed_loop::*;
-use tfstl::adapt::AdaptConfig;
-use tfstl::controller::{Controller, ControllerState, StepError, Strategy};
+use tfstl::controller::{ControllerState, StepError, Strategy};
 use tfstl::dynamics::{Bicycle, Dynamics, StateError};
 use tfstl::rng::Rng;
 
@@ -14,16 +13,7 @@ type State = ControllerState<NX, NU, NH, T, N, M, NS, CAP>;
 fn episode(w: &Weights, strategy: Strategy, seed: u64) -> (Vec<[f32; NX]>, Vec<[f32; NU]>) {
     let policy = w.policy();
     let formula = formula();
-    let ctl = Controller {
-        policy: &policy,
-        dynamics: &Bicycle::PAPER,
-        formula: &formula,
-        strategy,
-        adapt: AdaptConfig {
-            samples: M as u16,
-            ..Default::default()
-        },
-    };
+    let ctl = controller(&policy, &formula, strategy);
     let mut st = Box::new(State::new());
     ctl.reset(&mut st, &lstm_state(7), &signals(), seed);
     let mut plant = Rng::new(seed ^ 0xABCD);
@@ -77,13 +67,7 @@ fn open_loop_ignores_the_states_it_sees() {
     let w = Weights::random(11);
     let policy = w.policy();
     let formula = formula();
-    let ctl = Controller {
-        policy: &policy,
-        dynamics: &Bicycle::PAPER,
-        formula: &formula,
-        strategy: Strategy::OpenLoop,
-        adapt: AdaptConfig::default(),
-    };
+    let ctl = controller(&policy, &formula, Strategy::OpenLoop);
     let mut a = Box::new(State::new());
     let mut b = Box::new(State::new());
     ctl.reset(&mut a, &lstm_state(7), &signals(), 0);
@@ -103,16 +87,7 @@ fn bad_states_are_errors_with_a_safe_fallback() {
     let w = Weights::random(11);
     let policy = w.policy();
     let formula = formula();
-    let ctl = Controller {
-        policy: &policy,
-        dynamics: &Bicycle::PAPER,
-        formula: &formula,
-        strategy: Strategy::TfStar(3),
-        adapt: AdaptConfig {
-            samples: M as u16,
-            ..Default::default()
-        },
-    };
+    let ctl = controller(&policy, &formula, Strategy::TfStar(3));
     let mut st = Box::new(State::new());
     assert_eq!(ctl.step(&mut st, &x0()), Err(StepError::NotReset));
     ctl.reset(&mut st, &lstm_state(7), &signals(), 0);
@@ -151,16 +126,7 @@ fn episode_robustness_is_the_trajectory_robustness() {
     let policy = w.policy();
     let formula = formula();
     let signals = signals();
-    let ctl = Controller {
-        policy: &policy,
-        dynamics: &Bicycle::PAPER,
-        formula: &formula,
-        strategy: Strategy::TfStar(3),
-        adapt: AdaptConfig {
-            samples: 2,
-            ..Default::default()
-        },
-    };
+    let ctl = controller(&policy, &formula, Strategy::TfStar(3));
     let mut st = Box::new(State::new());
     ctl.reset(&mut st, &lstm_state(3), &signals, 9);
     let mut fresh = Box::new(TrajectoryBuffers::<NX, N, NS, CAP>::new());

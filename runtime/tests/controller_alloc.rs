@@ -5,8 +5,7 @@ mod closed_loop;
 use closed_loop::*;
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use std::alloc::System;
-use tfstl::adapt::AdaptConfig;
-use tfstl::controller::{Controller, ControllerState, Strategy};
+use tfstl::controller::{ControllerState, Strategy};
 use tfstl::dynamics::{Bicycle, Dynamics};
 
 #[global_allocator]
@@ -19,16 +18,7 @@ fn step_with_adaptation_allocates_nothing() {
     let formula = formula();
     let signals = signals();
     let init = lstm_state(7);
-    let ctl = Controller {
-        policy: &policy,
-        dynamics: &Bicycle::PAPER,
-        formula: &formula,
-        strategy: Strategy::TfStar(3),
-        adapt: AdaptConfig {
-            samples: M as u16,
-            ..Default::default()
-        },
-    };
+    let ctl = controller(&policy, &formula, Strategy::TfStar(3));
     let mut st = Box::new(ControllerState::<NX, NU, NH, T, N, M, NS, CAP>::new());
     // The region counts every thread's allocations (the harness's too), so measure three
     // episodes: an allocation of `step` shows up in each.

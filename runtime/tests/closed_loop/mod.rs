@@ -2,6 +2,8 @@
 //! bicycle and coverage-style spec with a random NH = 8 policy over a 12-step horizon.
 #![allow(dead_code)]
 
+use tfstl::adapt::AdaptConfig;
+use tfstl::controller::{Controller, Strategy};
 use tfstl::dynamics::{Bicycle, Dynamics};
 use tfstl::nn::{DenseParams, LstmParams, LstmState, ParamSet};
 use tfstl::policy::{Policy, Standardise};
@@ -168,4 +170,22 @@ pub fn fd_params<P: ParamSet + Clone>(
                 .collect()
         })
         .collect()
+}
+
+/// A controller over `policy` and `formula` with the paper's bicycle, `M` disturbance samples.
+pub fn controller<'a, 'w>(
+    policy: &'a Policy<'w, NX, NU, NH>,
+    formula: &'a Formula<CAP>,
+    strategy: Strategy,
+) -> Controller<'a, 'w, Bicycle, NX, NU, NH, CAP> {
+    Controller {
+        policy,
+        dynamics: &Bicycle::PAPER,
+        formula,
+        strategy,
+        adapt: AdaptConfig {
+            samples: M as u16,
+            ..Default::default()
+        },
+    }
 }
