@@ -7,6 +7,7 @@
 use crate::demos::plot::{FAMILY, font_registered, outline, region_colour};
 use crate::task::{Channel, Env, Task};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -76,6 +77,17 @@ pub struct Line {
     pub colour: RGBColor,
     /// States `[x, y, …]`.
     pub states: Vec<[f32; 4]>,
+    /// How its last sample is marked.
+    pub end: EndMark,
+}
+
+/// The marker on a path's last sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EndMark {
+    /// A dot in the path's colour (radius 4): several paths per panel.
+    Colour,
+    /// A larger black dot (radius 5): one path per panel, as in the demonstration plots.
+    Black,
 }
 
 /// A map panel: an environment and paths over it.
@@ -130,11 +142,12 @@ pub fn map_panel(area: &Area<'_>, task: &Task, panel: &Panel) -> Result<(), Figu
             .draw_series(pts.iter().map(|&p| Circle::new(p, 2, line.colour.filled())))
             .map_err(err)?;
         if let (Some(&first), Some(&last)) = (pts.first(), pts.last()) {
+            let end = match line.end {
+                EndMark::Colour => Circle::new(last, 4, line.colour.filled()),
+                EndMark::Black => Circle::new(last, 5, BLACK.filled()),
+            };
             chart
-                .draw_series([
-                    Circle::new(first, 5, BLACK.stroke_width(2)),
-                    Circle::new(last, 4, line.colour.filled()),
-                ])
+                .draw_series([Circle::new(first, 5, BLACK.stroke_width(2)), end])
                 .map_err(err)?;
         }
     }
@@ -218,6 +231,36 @@ fn quantile(sorted: &[f64], p: f64) -> f64 {
     }
 }
 
+/// A chart with one x slot per label (slot `i` at `x = i`) and a value axis over `y`, mesh and
+/// labels drawn: the frame of [`boxplot`] and [`bars`].
+fn category_chart<'a, 'b>(
+    area: &'a Area<'b>,
+    labels: &[String],
+    y: std::ops::Range<f64>,
+    y_label: &str,
+) -> Result<
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    FigureError,
+> {
+    let k = labels.len().max(1);
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(-0.5..k as f64 - 0.5, y)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(k)
+        .x_label_formatter(&|x| label_at(labels, *x))
+        .y_desc(y_label)
+        .label_style((FAMILY, 14))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// Box plots (quartiles, whiskers to the furthest value within 1.5 IQR, every value as a
 /// jittered dot), one per group, with a dashed line at 0 and optional reference markers
 /// (`paper[i]`: a red diamond at group `i`'s reference value).
@@ -231,21 +274,7 @@ pub fn boxplot(
     let refs: Vec<f64> = paper.iter().flatten().copied().collect();
     let (lo, hi) = value_range(groups, &refs);
     let k = groups.len().max(1);
-    let mut chart = ChartBuilder::on(area)
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
-        .build_cartesian_2d(-0.5..k as f64 - 0.5, lo..hi)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(k)
-        .x_label_formatter(&|x| label_at(&labels, *x))
-        .y_desc(y_label)
-        .label_style((FAMILY, 14))
-        .draw()
-        .map_err(err)?;
+    let mut chart = category_chart(area, &labels, lo..hi, y_label)?;
     if lo < 0.0 && hi > 0.0 {
         chart
             .draw_series(DashedLineSeries::new(
@@ -389,22 +418,7 @@ pub fn bars(
     groups: &[(String, f64, Option<f64>)],
 ) -> Result<(), FigureError> {
     let labels: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
-    let k = groups.len().max(1);
-    let mut chart = ChartBuilder::on(area)
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
-        .build_cartesian_2d(-0.5..k as f64 - 0.5, 0.0..105.0)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(k)
-        .x_label_formatter(&|x| label_at(&labels, *x))
-        .y_desc(y_label)
-        .label_style((FAMILY, 14))
-        .draw()
-        .map_err(err)?;
+    let mut chart = category_chart(area, &labels, 0.0..105.0, y_label)?;
     for (i, (name, ours, paper)) in groups.iter().enumerate() {
         let x = i as f64;
         let c = strategy_colour(name, i);

@@ -8,7 +8,8 @@
 //! with the run's number, environment and ρ.
 
 use super::{Demo, DemoError};
-use crate::task::{Channel, Shape, Task};
+use crate::figure::{self, EndMark, FigureError, Line, Panel};
+use crate::task::{Shape, Task};
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 use std::path::Path;
@@ -31,18 +32,6 @@ pub const MAX_PANELS: usize = 96;
 pub(crate) fn font_registered() -> bool {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok())
-}
-
-fn font() -> Result<(), DemoError> {
-    if font_registered() {
-        Ok(())
-    } else {
-        Err(DemoError::Plot("the embedded font did not load".into()))
-    }
-}
-
-fn plot_err(e: impl std::fmt::Display) -> DemoError {
-    DemoError::Plot(e.to_string())
 }
 
 /// A colour per run: evenly spaced hues, darkened for contrast on white.
@@ -122,86 +111,45 @@ pub fn plot_titled(task: &Task, demos: &[Demo], title: &str, out: &Path) -> Resu
     if demos.is_empty() {
         return Err(DemoError::Plot("no demonstrations to draw".into()));
     }
-    font()?;
     let demos = &demos[..demos.len().min(MAX_PANELS)];
-    let n = demos.len();
-    let cols = n.min(COLS);
-    let rows = n.div_ceil(cols);
+    let cols = demos.len().min(COLS);
+    let rows = demos.len().div_ceil(cols);
     let title_h = 44u32;
     let size = (
         cols as u32 * PANEL,
         rows as u32 * (PANEL + CAPTION) + title_h,
     );
-    let root = BitMapBackend::new(out, size).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let (top, body) = root.split_vertically(title_h);
-    top.draw(&Text::new(
-        title.to_owned(),
-        (12, 12),
-        (FAMILY, 20).into_font().color(&BLACK),
-    ))
-    .map_err(plot_err)?;
-    let panels = body.split_evenly((rows, cols));
-    let world = task.world();
-    for (i, (d, area)) in demos.iter().zip(panels.iter()).enumerate() {
-        let env_text = task
-            .env_names()
-            .iter()
-            .zip(d.env.params())
-            .map(|(k, v)| format!("{k}={v:.2}"))
-            .collect::<Vec<_>>()
-            .join(" ");
-        let caption = format!("#{i} {env_text} ρ={:.3}", d.rho);
-        let mut chart = ChartBuilder::on(area)
-            .margin(6)
-            .caption(caption, (FAMILY, 15))
-            .build_cartesian_2d(world.x[0]..world.x[1], world.y[0]..world.y[1])
-            .map_err(plot_err)?;
-        chart
-            .plotting_area()
-            .fill(&RGBColor(250, 250, 250))
-            .map_err(plot_err)?;
-        for (c, shape) in task.channels().iter().zip(task.channel_shapes(&d.env)) {
-            let colour = match *c {
-                Channel::Initial => RGBColor(200, 200, 200),
-                Channel::Region(r) => region_colour(task, r),
-            };
-            chart
-                .draw_series(std::iter::once(Polygon::new(
-                    outline(&shape),
-                    colour.mix(0.45).filled(),
-                )))
-                .map_err(plot_err)?;
-        }
-        let colour = run_colour(i);
-        let pts: Vec<(f64, f64)> = d
-            .states
-            .iter()
-            .map(|x| (x[0] as f64, x[1] as f64))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
-            .map_err(plot_err)?;
-        chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 2, colour.filled())))
-            .map_err(plot_err)?;
-        if let (Some(&first), Some(&last)) = (pts.first(), pts.last()) {
-            chart
-                .draw_series([
-                    Circle::new(first, 5, BLACK.stroke_width(2)),
-                    Circle::new(last, 5, BLACK.filled()),
-                ])
-                .map_err(plot_err)?;
-        }
-        // Panel border.
-        chart
-            .plotting_area()
-            .draw(&Rectangle::new(
-                [(world.x[0], world.y[0]), (world.x[1], world.y[1])],
-                RGBColor(160, 160, 160).stroke_width(1),
-            ))
-            .map_err(plot_err)?;
-    }
-    root.present().map_err(plot_err)?;
-    Ok(())
+    let panels: Vec<Panel> = demos
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let env_text = task
+                .env_names()
+                .iter()
+                .zip(d.env.params())
+                .map(|(k, v)| format!("{k}={v:.2}"))
+                .collect::<Vec<_>>()
+                .join(" ");
+            Panel {
+                env: d.env.clone(),
+                caption: format!("#{i} {env_text} ρ={:.3}", d.rho),
+                lines: vec![Line {
+                    colour: run_colour(i),
+                    states: d.states.clone(),
+                    end: EndMark::Black,
+                }],
+            }
+        })
+        .collect();
+    figure::png(out, size, |root| {
+        let (top, body) = root.split_vertically(title_h);
+        top.draw(&Text::new(
+            title.to_owned(),
+            (12, 12),
+            (FAMILY, 20).into_font().color(&BLACK),
+        ))
+        .map_err(|e| FigureError(e.to_string()))?;
+        figure::map_grid(&body, task, &panels, cols)
+    })
+    .map_err(|e| DemoError::Plot(e.0))
 }

@@ -6,7 +6,7 @@ use super::models::{
     self, AblationModel, AblationSpec, GAMMA_DEFAULT, GAMMAS, ROUNDS, ROUNDS_DEFAULT,
 };
 use super::{ReportError, ReportOptions, Section, Sizes, evaluate, link, num};
-use crate::figure::{self, Line, Panel};
+use crate::figure::{self, EndMark, Line, Panel};
 use crate::simulate::stats::{median, percentile};
 use crate::simulate::{StrategyKind, TrialResult, TrialSpec, sample_trials};
 use crate::table::{Align, Table};
@@ -354,6 +354,7 @@ fn path_panels(
                 .map(|(i, r)| Line {
                     colour: crate::demos::plot::run_colour(i),
                     states: r.runs[0].states.clone(),
+                    end: EndMark::Colour,
                 })
                 .collect(),
         });

@@ -3,7 +3,7 @@
 //! paper's figure shows one run per strategy), and the distribution over random initial states.
 
 use super::{ReportError, ReportOptions, Section, Sizes, evaluate, link, num};
-use crate::figure::{self, Line, Panel};
+use crate::figure::{self, EndMark, Line, Panel};
 use crate::simulate::plot::rho_groups;
 use crate::simulate::{ALL_STRATEGIES, StrategyKind, TrialSpec, sample_trials, stats, x_cov_env};
 use crate::table::Table;
@@ -95,6 +95,7 @@ pub fn section(
             .map(|(i, r)| Line {
                 colour: figure::strategy_colour(&r.strategy.name(), i),
                 states: r.states.clone(),
+                end: EndMark::Colour,
             })
             .collect(),
     };

@@ -2,7 +2,7 @@
 //! and the step-time distribution of every strategy.
 
 use super::{Simulation, StrategyKind, TrialResult, stats};
-use crate::figure::{self, FigureError, Line, Panel};
+use crate::figure::{self, EndMark, FigureError, Line, Panel};
 use crate::task::Task;
 use std::path::{Path, PathBuf};
 
@@ -43,6 +43,7 @@ pub fn panels(results: &[TrialResult], strategies: &[StrategyKind], max: usize) 
                                 .unwrap_or(0),
                         ),
                         states: run.states.clone(),
+                        end: EndMark::Colour,
                     })
                     .collect(),
             }
