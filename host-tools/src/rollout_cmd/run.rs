@@ -1,6 +1,7 @@
 //! The typed closed loop: decode at the blob's const generics, reset, step, plant.
 
 use super::inputs::EncoderInput;
+use crate::task::planes;
 use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
@@ -83,15 +84,7 @@ impl ModelVisitor for V<'_> {
         let EncoderInput::Image(px) = self.e.input else {
             return Err("the CNN encoder reads an image".into());
         };
-        let mut img: Box<[[[f32; S]; S]; CNN_C]> = vec![[[0.0f32; S]; S]; CNN_C]
-            .into_boxed_slice()
-            .try_into()
-            .map_err(|_| "image planes".to_string())?;
-        let flat = img.as_flattened_mut().as_flattened_mut();
-        if flat.len() != px.len() {
-            return Err("image size".into());
-        }
-        flat.copy_from_slice(px);
+        let img = planes::<_, CNN_C, S>(px, |p| p).ok_or_else(|| "image size".to_string())?;
         let mut scratch: Box<CnnScratch<CNN_C1, S1, SP>> = Box::new(CnnScratch::zeros());
         episode(&d.model, &*img, &mut *scratch, self.e)
     }

@@ -3,7 +3,7 @@
 
 use super::baseline::{Baseline, BaselineState, baseline_options};
 use super::{Run, RunOptions, SimError, StrategyKind, Trial, TrialResult};
-use crate::task::Task;
+use crate::task::{Task, planes};
 use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
@@ -141,19 +141,7 @@ impl ModelVisitor for V<'_> {
                     img.channels
                 ));
             }
-            let mut planes: Box<[[[f32; S]; S]; CNN_C]> = vec![[[0.0f32; S]; S]; CNN_C]
-                .into_boxed_slice()
-                .try_into()
-                .map_err(|_| "image planes".to_string())?;
-            for (o, &p) in planes
-                .as_flattened_mut()
-                .as_flattened_mut()
-                .iter_mut()
-                .zip(&img.data)
-            {
-                *o = f32::from(p);
-            }
-            Ok(planes)
+            planes::<_, CNN_C, S>(&img.data, f32::from).ok_or_else(|| "image planes".to_string())
         };
         let scratch = || Box::new(CnnScratch::<CNN_C1, S1, SP>::zeros());
         run_model(&d.model, &input, &scratch, self.ctx)

@@ -52,7 +52,7 @@ mod render;
 pub use error::TaskError;
 pub use file::TaskFile;
 pub use region::{Move, Region, Shape, field_name, parse_field};
-pub use render::{EnvImage, World};
+pub use render::{EnvImage, World, planes};
 
 use std::path::Path;
 use tfstl::dynamics::Bicycle;

@@ -85,6 +85,25 @@ impl EnvImage {
     }
 }
 
+/// `data` (channel-major, `C · S · S` samples) converted by `f` into the boxed `f32` planes the
+/// runtime's CNN encoder takes as input; `None` if the length is not `C · S · S`.
+pub fn planes<T: Copy, const C: usize, const S: usize>(
+    data: &[T],
+    f: impl Fn(T) -> f32,
+) -> Option<Box<[[[f32; S]; S]; C]>> {
+    if data.len() != C * S * S {
+        return None;
+    }
+    let mut p: Box<[[[f32; S]; S]; C]> = vec![[[0.0f32; S]; S]; C]
+        .into_boxed_slice()
+        .try_into()
+        .ok()?;
+    for (o, &v) in p.as_flattened_mut().as_flattened_mut().iter_mut().zip(data) {
+        *o = f(v);
+    }
+    Some(p)
+}
+
 /// Renders one channel per entry of `regions` into `out` (`regions.len() · side²` bytes).
 pub(crate) fn render_into(world: &World, regions: &[Shape], side: usize, out: &mut [u8]) {
     for (shape, chan) in regions.iter().zip(out.chunks_exact_mut(side * side)) {
