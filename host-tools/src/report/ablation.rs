@@ -8,7 +8,7 @@ use super::models::{
 use super::{ReportError, ReportOptions, Section, Sizes, evaluate, link, num};
 use crate::figure::{self, EndMark, Line, Panel};
 use crate::simulate::stats::{median, percentile};
-use crate::simulate::{StrategyKind, TrialResult, TrialSpec, sample_trials};
+use crate::simulate::{StrategyKind, Trial, TrialResult, TrialSpec, sample_trials};
 use crate::table::{Align, Table};
 use crate::task::{Env, Shape, Task};
 use std::path::Path;
@@ -142,7 +142,8 @@ fn rho_values(results: &[TrialResult]) -> Vec<f64> {
 
 const TF: [StrategyKind; 1] = [StrategyKind::Runtime(Strategy::Tf)];
 
-fn samples(task: &Task, o: &ReportOptions, sizes: &Sizes) -> Vec<crate::simulate::Trial> {
+/// The ablations' `sizes.ablation_samples` (environment, initial state, disturbance) samples.
+pub fn samples(task: &Task, o: &ReportOptions, sizes: &Sizes) -> Vec<Trial> {
     sample_trials(
         task,
         &TrialSpec {
@@ -202,19 +203,13 @@ fn text_columns(mut t: Table) -> Table {
 pub fn gamma_section(
     task: &Task,
     models: &[AblationModel],
+    trials: &[Trial],
     sizes: &Sizes,
     o: &ReportOptions,
     threads: usize,
 ) -> Result<Section, ReportError> {
     let t = Instant::now();
-    let trials = samples(task, o, sizes);
-    let mut table = text_columns(Table::new(HEADER));
-    let mut groups = Vec::new();
-    let mut panels = Vec::new();
-    for &gamma in &GAMMAS {
-        let m = find(models, gamma, ROUNDS_DEFAULT)?;
-        let res = evaluate(&m.blob, task, &trials, &TF, threads)?;
-        let s = rho_stats(task, &res);
+    let rows = GAMMAS.map(|gamma| {
         let paper = if gamma == 0.0 {
             "passes the obstacle on one side only"
         } else if gamma == GAMMA_DEFAULT {
@@ -222,28 +217,23 @@ pub fn gamma_section(
         } else {
             ""
         };
-        table.push(stats_row(format!("γ = {gamma}"), paper, &s, m, &o.out));
-        groups.push((format!("γ = {gamma}"), rho_values(&res)));
-        panels.extend(path_panels(
-            task,
-            m,
-            &format!("γ = {gamma}"),
-            sizes,
-            o,
-            threads,
-        )?);
+        (format!("γ = {gamma}"), paper, gamma, ROUNDS_DEFAULT)
+    });
+    let (table, groups) = tf_rows(task, models, trials, &rows, o, threads)?;
+    let mut panels = Vec::new();
+    for (label, _, gamma, rounds) in &rows {
+        let m = find(models, *gamma, *rounds)?;
+        panels.extend(path_panels(task, m, label, sizes, o, threads)?);
     }
     let box_png = o.out.join("gamma_ablation.png");
-    figure::png(&box_png, (900, 560), |root| {
-        let body = figure::titled(
-            root,
-            &format!(
-                "γ ablation: robustness of {} closed-loop TF runs per model (K = {ROUNDS_DEFAULT})",
-                trials.len()
-            ),
-        )?;
-        figure::boxplot(&body, "ρ", &groups, &[])
-    })?;
+    box_figure(
+        &box_png,
+        &format!(
+            "γ ablation: robustness of {} closed-loop TF runs per model (K = {ROUNDS_DEFAULT})",
+            trials.len()
+        ),
+        &groups,
+    )?;
     let traj_png = o.out.join("gamma_trajectories.png");
     trajectory_figure(
         &traj_png,
@@ -270,32 +260,22 @@ pub fn gamma_section(
 pub fn k_section(
     task: &Task,
     models: &[AblationModel],
-    sizes: &Sizes,
+    trials: &[Trial],
     o: &ReportOptions,
     threads: usize,
 ) -> Result<Section, ReportError> {
     let t = Instant::now();
-    let trials = samples(task, o, sizes);
-    let mut table = text_columns(Table::new(HEADER));
-    let mut groups = Vec::new();
-    for &k in &ROUNDS {
-        let m = find(models, GAMMA_DEFAULT, k)?;
-        let res = evaluate(&m.blob, task, &trials, &TF, threads)?;
-        let s = rho_stats(task, &res);
-        table.push(stats_row(format!("K = {k}"), "", &s, m, &o.out));
-        groups.push((format!("K = {k}"), rho_values(&res)));
-    }
+    let rows = ROUNDS.map(|k| (format!("K = {k}"), "", GAMMA_DEFAULT, k));
+    let (table, groups) = tf_rows(task, models, trials, &rows, o, threads)?;
     let png = o.out.join("k_ablation.png");
-    figure::png(&png, (900, 560), |root| {
-        let body = figure::titled(
-            root,
-            &format!(
-                "K ablation: robustness of {} closed-loop TF runs per model (γ = {GAMMA_DEFAULT})",
-                trials.len()
-            ),
-        )?;
-        figure::boxplot(&body, "ρ", &groups, &[])
-    })?;
+    box_figure(
+        &png,
+        &format!(
+            "K ablation: robustness of {} closed-loop TF runs per model (γ = {GAMMA_DEFAULT})",
+            trials.len()
+        ),
+        &groups,
+    )?;
     let body = format!(
         "Controllers trained with K ∈ {{0, …, 5}} rounds of adversarial sample search and retraining at γ = {GAMMA_DEFAULT}, evaluated like the γ ablation on the same samples. The paper shows this ablation as a figure; it quotes no numbers to set beside ours.\n\n{}\n![K ablation]({})\n",
         table.to_markdown(),
@@ -307,6 +287,37 @@ pub fn k_section(
         figures: vec![png],
         seconds: t.elapsed().as_secs_f64(),
     })
+}
+
+/// TF runs of the model of each row `(label, paper's remark, γ, K)` on `trials`: the table
+/// (a row per model) and the box-plot groups (one per model, every run's ρ).
+fn tf_rows(
+    task: &Task,
+    models: &[AblationModel],
+    trials: &[Trial],
+    rows: &[(String, &str, f32, usize)],
+    o: &ReportOptions,
+    threads: usize,
+) -> Result<(Table, Vec<(String, Vec<f64>)>), ReportError> {
+    let mut table = text_columns(Table::new(HEADER));
+    let mut groups = Vec::new();
+    for (label, paper, gamma, rounds) in rows {
+        let m = find(models, *gamma, *rounds)?;
+        let res = evaluate(&m.blob, task, trials, &TF, threads)?;
+        let s = rho_stats(task, &res);
+        table.push(stats_row(label.clone(), paper, &s, m, &o.out));
+        groups.push((label.clone(), rho_values(&res)));
+    }
+    Ok((table, groups))
+}
+
+/// A titled box plot of ρ per group, 900 × 560.
+fn box_figure(path: &Path, title: &str, groups: &[(String, Vec<f64>)]) -> Result<(), ReportError> {
+    figure::png(path, (900, 560), |root| {
+        let body = figure::titled(root, title)?;
+        figure::boxplot(&body, "ρ", groups, &[])
+    })?;
+    Ok(())
 }
 
 fn find(

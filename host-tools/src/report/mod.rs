@@ -208,10 +208,14 @@ pub fn run(o: &ReportOptions, log: &mut dyn Write) -> Result<ReportSummary, Repo
         let _ = writeln!(log, "  {} {how}", m.spec.name());
     })?;
     let mut sections = Vec::new();
+    // Both ablations run on the same samples.
+    let samples = ablation::samples(&task, o, &sizes);
     say(log, "γ ablation".into());
-    sections.push(ablation::gamma_section(&task, &models, &sizes, o, threads)?);
+    sections.push(ablation::gamma_section(
+        &task, &models, &samples, &sizes, o, threads,
+    )?);
     say(log, "K ablation".into());
-    sections.push(ablation::k_section(&task, &models, &sizes, o, threads)?);
+    sections.push(ablation::k_section(&task, &models, &samples, o, threads)?);
     let main = match given {
         Some(p) => p,
         None => models
