@@ -111,7 +111,7 @@ impl<const NX: usize, const NU: usize, const NH: usize> Policy<'_, NX, NU, NH> {
     pub fn control(&self, head: Dense<'_, NH, NU>, h: &[f32; NH]) -> HeadOut<NU> {
         let mut z = [0.0; NU];
         head.forward(h, &mut z);
-        let th = z.map(libm::tanhf);
+        let th = z.map(crate::nn::act::tanh);
         let u = core::array::from_fn(|i| {
             let mid = 0.5 * (self.u_lo[i] + self.u_hi[i]);
             let half = 0.5 * (self.u_hi[i] - self.u_lo[i]);
