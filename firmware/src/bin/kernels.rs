@@ -52,6 +52,15 @@ fn main() -> ! {
     count(&clock, "tanhf", 1000, || {
         black_box(libm::tanhf(black_box(0.7)));
     });
+    count(&clock, "act_sigmoid", 1000, || {
+        black_box(tfstl::nn::act::sigmoid(black_box(-0.7)));
+    });
+    count(&clock, "act_tanh", 1000, || {
+        black_box(tfstl::nn::act::tanh(black_box(0.7)));
+    });
+    count(&clock, "act_tanh_small", 1000, || {
+        black_box(tfstl::nn::act::tanh(black_box(0.3)));
+    });
     count(&clock, "sincosf", 1000, || {
         black_box(libm::sincosf(black_box(1.3)));
     });

@@ -3,9 +3,12 @@
 //! `tanh` and the sigmoid are evaluated here rather than through `libm`: with only IEEE
 //! `+ − × ÷` and integer bit operations (no fused multiply-add, no table, no call), the same
 //! bits come out on every target, the host vectorises the loops over a gate vector, and an M4F
-//! spends about a third of `libm`'s instructions per call. Accuracy (checked in the tests against
-//! `f64` over the whole `f32` range): the sigmoid within 2.5 units in the last place, `tanh`
-//! within 1.5 units in the last place and 1e-7 absolute (measured: 2.09 ulp; 1.32 ulp, 7.8e-8).
+//! spends a fraction of `libm`'s instructions per call (`cargo run --release --bin kernels` in
+//! `firmware/`). They are the one place the runtime's math does not go through `libm`: what
+//! that rule protects — no float method, no platform library, identical bits on x86-64 and
+//! thumbv7em — holds for plain arithmetic too. Accuracy (checked in the tests against `f64`
+//! over the whole `f32` range): the sigmoid within 2.5 units in the last place, `tanh` within
+//! 1.5 units in the last place and 1e-7 absolute (measured: 2.09 ulp; 1.32 ulp, 7.8e-8).
 
 /// `log₂ e`.
 const LOG2E: f32 = core::f32::consts::LOG2_E;
