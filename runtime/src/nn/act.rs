@@ -47,14 +47,8 @@ const T: [f32; 5] = [
 /// bits. NaN in, NaN out.
 #[inline]
 fn exp_clamped(x: f32) -> f32 {
-    // Comparisons are false for NaN, which passes through.
-    let x = if x > 88.0 {
-        88.0
-    } else if x < -87.0 {
-        -87.0
-    } else {
-        x
-    };
+    // NaN passes through `clamp`.
+    let x = x.clamp(-87.0, 88.0);
     let t = x * LOG2E + ROUND;
     let n = t - ROUND;
     let r = (x - n * LN2_HI) - n * LN2_LO;
