@@ -60,7 +60,7 @@ fn exp_clamped(x: f32) -> f32 {
     er * scale
 }
 
-/// `tanh(x)`: the odd polynomial [`T`] for `|x| < 0.55`, else `1 − 2 / (e^{2|x|} + 1)` with the
+/// `tanh(x)`: an odd polynomial for `|x| < 0.55`, else `1 − 2 / (e^{2|x|} + 1)` with the
 /// sign of `x`; exactly ±1 beyond `|x| ≈ 9`. NaN in, NaN out.
 #[inline]
 pub fn tanh(x: f32) -> f32 {
