@@ -29,8 +29,10 @@ pub const M: usize = 4;
 /// A firmware model: MLP encoder over `[x_cov]`, hidden size `NH`, code size `NE`.
 pub type FwModel<'a, const NH: usize, const NE: usize> =
     Model<'a, MlpEncoder<'a, NP, NE>, NH, NE, CAP, NS, NT>;
-/// The controller state of a firmware model.
-pub type FwState<const NH: usize> = ControllerState<NX, NU, NH, T, N, M, NS, CAP>;
+/// The controller state of a firmware model; with `S` checkpoints of `L` LSTM states in the
+/// back-propagation tape (see `tfstl::rollout::Tape`), by default none.
+pub type FwState<const NH: usize, const S: usize = 0, const L: usize = N> =
+    ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>;
 /// Encoder scratch.
 pub type FwScratch<const NE: usize> = MlpEncoderTape<NE>;
 
@@ -66,6 +68,9 @@ pub mod h32 {
     pub const NH: usize = 32;
     /// Code size.
     pub const NE: usize = 16;
+    /// The controller state: a tape of 7 checkpoints and segments of 8 LSTM states (3.8 KB
+    /// instead of 14.3 KB; one more LSTM evaluation per backward step, same bits).
+    pub type State = FwState<NH, 7, 8>;
     /// The blob, relative to the repository root. Trained: `weights/coverage-h32.tfw`.
     pub const BLOB: &str = "weights/coverage-h32.tfw";
     /// Full-horizon episodes: TF in three environments (one out of distribution), TF*-1 and
@@ -90,6 +95,8 @@ pub mod h128 {
     pub const NH: usize = 128;
     /// Code size.
     pub const NE: usize = 16;
+    /// The controller state (a tape without checkpoints: the instruction count matters here).
+    pub type State = FwState<NH>;
     /// The blob, relative to the repository root. Trained: a parameter-vector-encoder
     /// NH = 128 blob (`coverage-h128-cnn.tfw` carries the CNN, which the MCU cannot run).
     pub const BLOB: &str = "weights/dev/coverage-h128-init.tfw";

@@ -141,12 +141,14 @@ pub fn run_episode<
     const T: usize,
     const N: usize,
     const M: usize,
+    const S: usize,
+    const L: usize,
 >(
     model: &Model<'_, E, NH, NE, CAP, NS, NT>,
     ep: &Episode,
     input: &E::Input,
     scratch: &mut E::Scratch,
-    st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+    st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
     probe: &mut P,
 ) -> Result<EpisodeResult, EpisodeError> {
     let k = ep.steps as usize;

@@ -93,10 +93,10 @@ fn milli(v: f32) -> i64 {
 }
 
 /// Runs variant `v` with the model, controller state and buffers in `static`s; never returns.
-pub fn run<const NH: usize, const NE: usize>(
+pub fn run<const NH: usize, const NE: usize, const S: usize, const L: usize>(
     v: &Variant,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
-    st: &'static mut FwState<NH>,
+    st: &'static mut FwState<NH, S, L>,
     scratch: &'static mut FwScratch<NE>,
 ) -> ! {
     crate::stack::paint();

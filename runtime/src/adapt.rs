@@ -146,9 +146,12 @@ pub struct AdaptBuffers<
     const N: usize,
     const NS: usize,
     const CAP: usize,
+    const S: usize = 0,
+    const L: usize = N,
 > {
-    /// Rollout tape (recompute mode).
-    pub tape: Tape<NX, NU, NH, T, N>,
+    /// Rollout tape (recompute mode; with `S` checkpoints of segments of `L` LSTM states, see
+    /// [`Tape`]).
+    pub tape: Tape<NX, NU, NH, T, N, S, L>,
     gx: [[f32; NX]; N],
     /// Trajectory → robustness buffers.
     pub traj: TrajectoryBuffers<NX, N, NS, CAP>,
@@ -162,7 +165,9 @@ impl<
     const N: usize,
     const NS: usize,
     const CAP: usize,
-> AdaptBuffers<NX, NU, NH, T, N, NS, CAP>
+    const S: usize,
+    const L: usize,
+> AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>
 {
     /// Zeroed buffers (usable in a `static`).
     pub const fn new() -> Self {
@@ -182,7 +187,9 @@ impl<
     const N: usize,
     const NS: usize,
     const CAP: usize,
-> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP>
+    const S: usize,
+    const L: usize,
+> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>
 {
     fn default() -> Self {
         Self::new()
@@ -241,10 +248,10 @@ impl<
     }
 
     /// E\[ρ\] with head `head`.
-    pub fn value<const N: usize>(
+    pub fn value<const N: usize, const S: usize, const L: usize>(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
     ) -> Result<f32, AdaptError> {
         self.check()?;
         let mut sum = 0.0f32;
@@ -271,10 +278,10 @@ impl<
 
     /// E\[ρ\] with head `head`, and ∂E\[ρ\]/∂head accumulated into `grad`. With `gates` the
     /// full tape mode is used, otherwise gates are recomputed; both give the same bits.
-    pub fn value_and_grad<const N: usize>(
+    pub fn value_and_grad<const N: usize, const S: usize, const L: usize>(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
         gates: Option<&mut GateTape<NH, T>>,
         grad: &mut DenseParams<NH, NU>,
     ) -> Result<f32, AdaptError> {
@@ -285,10 +292,10 @@ impl<
     /// sample's rollout at this head (as [`Estimate::value`] leaves it), so its forward pass
     /// is skipped. Samples are processed last first, then in order; the value is summed in
     /// sample order, so it equals [`Estimate::value`] bit for bit either way.
-    fn value_and_grad_from<const N: usize>(
+    fn value_and_grad_from<const N: usize, const S: usize, const L: usize>(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
         mut gates: Option<&mut GateTape<NH, T>>,
         grad: &mut DenseParams<NH, NU>,
         tape_has_last: bool,
@@ -328,7 +335,7 @@ impl<
             }
             self.rollout.backward(
                 head,
-                &buf.tape,
+                &mut buf.tape,
                 gates.as_deref(),
                 None,
                 gx,
@@ -353,11 +360,13 @@ pub fn adapt<
     const N: usize,
     const NS: usize,
     const CAP: usize,
+    const S: usize,
+    const L: usize,
 >(
     cfg: &AdaptConfig,
     est: &Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>,
     state: &mut HeadState<NH, NU>,
-    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
 ) -> Result<AdaptReport, AdaptError> {
     cfg.optimizer.check().map_err(AdaptError::Optimizer)?;
     let rho0 = est.value(state.head.view(), buf)?;

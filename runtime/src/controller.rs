@@ -113,6 +113,8 @@ pub struct ControllerState<
     const M: usize,
     const NS: usize,
     const CAP: usize,
+    const S: usize = 0,
+    const L: usize = N,
 > {
     ready: bool,
     t: usize,
@@ -124,7 +126,7 @@ pub struct ControllerState<
     w: [[[f32; NU]; T]; M],
     plan: [[f32; NU]; T],
     rng: RngSlot,
-    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP>,
+    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
 }
 
 impl<
@@ -136,7 +138,9 @@ impl<
     const M: usize,
     const NS: usize,
     const CAP: usize,
-> ControllerState<NX, NU, NH, T, N, M, NS, CAP>
+    const S: usize,
+    const L: usize,
+> ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>
 {
     const SHAPE_OK: () = assert!(N == T + 1 && T > 0 && M > 0, "need T > 0, N = T + 1, M > 0");
 
@@ -193,7 +197,9 @@ impl<
     const M: usize,
     const NS: usize,
     const CAP: usize,
-> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP>
+    const S: usize,
+    const L: usize,
+> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>
 {
     fn default() -> Self {
         Self::new()
@@ -234,9 +240,16 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
     /// Starts an episode: `init` is `(h0, c0)` from the encoder and init nets for this
     /// environment and initial state, `signals` the spec's signals for this environment,
     /// `seed` seeds the disturbance samples. The head returns to the trained one.
-    pub fn reset<const T: usize, const N: usize, const M: usize, const NS: usize>(
+    pub fn reset<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const NS: usize,
+        const S: usize,
+        const L: usize,
+    >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
         init: &LstmState<NH>,
         signals: &SignalSet<NS>,
         seed: u64,
@@ -253,9 +266,16 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
     /// Exact ρ(0) of the states consumed so far followed by `tail` (for a finished episode:
     /// the state the last control led to), evaluated in `st`'s own adaptation buffers, so
     /// scoring an episode needs no RAM of its own. Call between steps or after the episode.
-    pub fn episode_robustness<const T: usize, const N: usize, const M: usize, const NS: usize>(
+    pub fn episode_robustness<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const NS: usize,
+        const S: usize,
+        const L: usize,
+    >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
         tail: &[[f32; NX]],
     ) -> Result<f32, RobustnessError> {
         robustness(
@@ -269,9 +289,16 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
     }
 
     /// Consumes the current state `x_t` and returns the control `u_t`.
-    pub fn step<const T: usize, const N: usize, const M: usize, const NS: usize>(
+    pub fn step<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const NS: usize,
+        const S: usize,
+        const L: usize,
+    >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
         x: &[f32; NX],
     ) -> Result<([f32; NU], StepReport), StepError> {
         if !st.ready {

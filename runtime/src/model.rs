@@ -254,10 +254,10 @@ impl<
 
     /// Starts an episode of `ctl` (made by [`Model::controller`]) in environment `env`
     /// (parameters for the spec's signals) with encoder input `input` from state `x0`.
-    pub fn reset<const T: usize, const N: usize, const M: usize>(
+    pub fn reset<const T: usize, const N: usize, const M: usize, const S: usize, const L: usize>(
         &self,
         ctl: &Controller<'_, '_, Bicycle, NX, NU, NH, CAP>,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
         env: &[f32],
         input: &E::Input,
         x0: &[f32; NX],

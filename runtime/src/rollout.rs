@@ -16,7 +16,9 @@
 //! Two tape modes give bit-identical gradients: *full* keeps the LSTM gate activations of every
 //! step in a [`GateTape`]; *recompute* keeps only the states (in the [`Tape`]) and recomputes
 //! the gates during the backward pass — for the paper's NH = 128, T = 55 the whole tape is
-//! ≈ 61 KB.
+//! ≈ 61 KB. A [`Tape`] with checkpoints keeps the LSTM states of one segment only and
+//! recomputes the others from their first state (the same bits again, for one more LSTM step
+//! per backward step): the NH = 32 firmware's tape is 7.4 KB instead of 17.9 KB.
 
 use crate::dynamics::Dynamics;
 use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState};
@@ -25,11 +27,26 @@ use core::fmt;
 
 /// What a rollout needs to back-propagate: states, controls and LSTM states per step.
 ///
-/// `T` is the largest number of steps, `N = T + 1` the number of states. Index `k + 1` of `h`
-/// and `c` is `s_k`, the LSTM state that produced `u_k`; index 0 is the initial state when the
-/// rollout started from it.
+/// `T` is the largest number of steps, `N = T + 1` the number of states. LSTM state `i` is
+/// `s_{i−1}`, the state that produced `u_{i−1}`; state 0 is the initial state when the rollout
+/// started from it.
+///
+/// The LSTM states are kept in segments of `L`: by default (`S = 0`, `L = N`) one segment holds
+/// them all. With `S ≥ 1` checkpoints (`S · L ≥ N`) only the first state of each segment and
+/// the states of one segment are kept — `(S + L) · 8 · NH` bytes instead of `8 · NH · N` — and
+/// the backward pass recomputes each earlier segment from its checkpoint with the same LSTM
+/// code, so the gradients are bit-identical, for one more LSTM evaluation per step. For
+/// NH = 32, T = 55: `S = 7`, `L = 8` keep 3.8 KB instead of 14.3 KB.
 #[derive(Clone, Debug)]
-pub struct Tape<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N: usize> {
+pub struct Tape<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const S: usize = 0,
+    const L: usize = N,
+> {
     steps: usize,
     prefix: bool,
     /// Predicted states `x̂_0 ..= x̂_K`.
@@ -42,16 +59,28 @@ pub struct Tape<const NX: usize, const NU: usize, const NH: usize, const T: usiz
     pub w: [[f32; NU]; T],
     /// Applied controls `actuate(u_k, w_k)`.
     pub ua: [[f32; NU]; T],
-    /// LSTM hidden states (see the type's docs for the indexing).
-    pub h: [[f32; NH]; N],
-    /// LSTM cell states.
-    pub c: [[f32; NH]; N],
+    /// `ckpt[j]`: the first recorded LSTM state of segment `j` (states `j·L ..`).
+    ckpt: [LstmState<NH>; S],
+    /// The LSTM states of segment `held`: state `i` at `seg[i % L]`.
+    seg: [LstmState<NH>; L],
+    /// The segment `seg` holds.
+    held: usize,
 }
 
-impl<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N: usize>
-    Tape<NX, NU, NH, T, N>
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const S: usize,
+    const L: usize,
+> Tape<NX, NU, NH, T, N, S, L>
 {
-    const SHAPE_OK: () = assert!(N == T + 1 && T > 0, "Tape: need T > 0 and N = T + 1");
+    const SHAPE_OK: () = assert!(
+        N == T + 1 && T > 0 && L > 0 && ((S == 0 && L >= N) || (S > 0 && S * L >= N)),
+        "Tape: need T > 0, N = T + 1, and L >= N without checkpoints or S * L >= N with them"
+    );
 
     /// An empty tape (usable in a `static`).
     pub const fn new() -> Self {
@@ -67,8 +96,37 @@ impl<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N:
             }; T],
             w: [[0.0; NU]; T],
             ua: [[0.0; NU]; T],
-            h: [[0.0; NH]; N],
-            c: [[0.0; NH]; N],
+            ckpt: [LstmState::zeros(); S],
+            seg: [LstmState::zeros(); L],
+            held: 0,
+        }
+    }
+
+    /// The first recorded LSTM state: 0 after [`Start::Initial`], 1 after [`Start::Cached`].
+    fn first(&self) -> usize {
+        if self.prefix { 0 } else { 1 }
+    }
+
+    /// Records LSTM state `i` (in increasing order within a rollout).
+    fn record(&mut self, i: usize, s: &LstmState<NH>) {
+        let j = i / L;
+        if let Some(slot) = self.seg.get_mut(i % L) {
+            *slot = *s;
+        }
+        if i % L == 0 || i == self.first() {
+            if let Some(c) = self.ckpt.get_mut(j) {
+                *c = *s;
+            }
+        }
+        self.held = j;
+    }
+
+    /// LSTM state `i` if its segment is held.
+    fn state(&self, i: usize) -> Option<&LstmState<NH>> {
+        if i / L == self.held && i <= self.steps {
+            self.seg.get(i % L)
+        } else {
+            None
         }
     }
 
@@ -87,17 +145,26 @@ impl<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N:
         (k < self.steps).then(|| self.head[k].u)
     }
 
-    /// The LSTM state `s_k` that produced `u_k`.
+    /// The LSTM state `s_k` that produced `u_k`, while its segment is held (always, after the
+    /// forward pass, for a tape without checkpoints).
     pub fn lstm_state(&self, k: usize) -> Option<LstmState<NH>> {
-        (k < self.steps).then(|| LstmState {
-            h: self.h[k + 1],
-            c: self.c[k + 1],
-        })
+        if k < self.steps {
+            self.state(k + 1).copied()
+        } else {
+            None
+        }
     }
 }
 
-impl<const NX: usize, const NU: usize, const NH: usize, const T: usize, const N: usize> Default
-    for Tape<NX, NU, NH, T, N>
+impl<
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const S: usize,
+    const L: usize,
+> Default for Tape<NX, NU, NH, T, N, S, L>
 {
     fn default() -> Self {
         Self::new()
@@ -218,13 +285,13 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
 {
     /// Unrolls `w.len()` steps from `start` under disturbances `w` with head `head`, recording
     /// the tape (and the gates, in full mode).
-    pub fn forward<const T: usize, const N: usize>(
+    pub fn forward<const T: usize, const N: usize, const S: usize, const L: usize>(
         &self,
         head: Dense<'_, NH, NU>,
         start: Start<'_, NX, NH>,
         w: &[[f32; NU]],
         teacher: Option<&Teacher<'_, NX>>,
-        tape: &mut Tape<NX, NU, NH, T, N>,
+        tape: &mut Tape<NX, NU, NH, T, N, S, L>,
         mut gates: Option<&mut GateTape<NH, T>>,
     ) -> Result<(), RolloutError> {
         let steps = w.len();
@@ -233,20 +300,13 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         }
         let lstm = self.policy.lstm;
         let mut scratch: Gates<NH> = [[0.0; NH]; 4];
-        let (x0, prefix) = match start {
-            Start::Cached { x, state } => {
-                tape.h[1] = state.h;
-                tape.c[1] = state.c;
-                (x, false)
-            }
-            Start::Initial { x, init } => {
-                tape.h[0] = init.h;
-                tape.c[0] = init.c;
-                (x, true)
-            }
+        let (x0, prefix, mut cur) = match start {
+            Start::Cached { x, state } => (x, false, *state),
+            Start::Initial { x, init } => (x, true, *init),
         };
         tape.steps = steps;
         tape.prefix = prefix;
+        tape.record(tape.first(), &cur);
         tape.x[0] = x0;
         for k in 0..steps {
             let src = *teacher.and_then(|t| t.source(k)).unwrap_or(&tape.x[k]);
@@ -257,16 +317,12 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     Some(gt) => &mut gt.gates[k],
                     None => &mut scratch,
                 };
-                let prev = LstmState {
-                    h: tape.h[k],
-                    c: tape.c[k],
-                };
                 let mut next = LstmState::zeros();
-                lstm.step(&xin, &prev, &mut next, g);
-                tape.h[k + 1] = next.h;
-                tape.c[k + 1] = next.c;
+                lstm.step(&xin, &cur, &mut next, g);
+                tape.record(k + 1, &next);
+                cur = next;
             }
-            let out = self.policy.control(head, &tape.h[k + 1]);
+            let out = self.policy.control(head, &cur.h);
             let ua = self.dynamics.actuate(&out.u, &w[k]);
             tape.head[k] = out;
             tape.w[k] = w[k];
@@ -284,10 +340,12 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
     /// accumulated into `grads`. Returns the adjoint of the initial LSTM state for a rollout
     /// started with [`Start::Initial`] (zero otherwise). `gates` must be the gate tape of the
     /// forward pass in full mode, `None` in recompute mode; the gradients are bit-identical.
-    pub fn backward<const T: usize, const N: usize>(
+    ///
+    /// A tape with checkpoints is left holding its first segment (recomputed on the way back).
+    pub fn backward<const T: usize, const N: usize, const S: usize, const L: usize>(
         &self,
         head: Dense<'_, NH, NU>,
-        tape: &Tape<NX, NU, NH, T, N>,
+        tape: &mut Tape<NX, NU, NH, T, N, S, L>,
         gates: Option<&GateTape<NH, T>>,
         teacher: Option<&Teacher<'_, NX>>,
         gx: &mut [[f32; NX]],
@@ -303,6 +361,8 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         let mut d = LstmState::<NH>::zeros();
         let mut dz: Gates<NH> = [[0.0; NH]; 4];
         let mut regates: Gates<NH> = [[0.0; NH]; 4];
+        // `cur`: s_k (state k + 1), the state after the step being reversed.
+        let mut cur = self.state_at(tape, steps, &mut regates);
         for k in (0..steps).rev() {
             let forced = teacher.and_then(|t| t.source(k));
             let src = *forced.unwrap_or(&tape.x[k]);
@@ -317,7 +377,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             // Head: u_k from h_k; adds into d.h, the adjoint of s_k.
             self.policy.control_vjp(
                 head,
-                &tape.h[k + 1],
+                &cur.h,
                 &tape.head[k],
                 &du,
                 &mut d.h,
@@ -326,10 +386,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             let mut dsrc_total = dsrc;
             // LSTM step that produced s_k from s_{k-1} with input std(src_k).
             if k > 0 || tape.prefix {
-                let prev = LstmState {
-                    h: tape.h[k],
-                    c: tape.c[k],
-                };
+                let prev = self.state_at(tape, k, &mut regates);
                 let g = match gates {
                     Some(gt) => &gt.gates[k],
                     None => {
@@ -342,13 +399,14 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     &tape.xin[k],
                     &prev,
                     g,
-                    &tape.c[k + 1],
+                    &cur.c,
                     &mut d,
                     Some(&mut dxin),
                     grads.lstm.as_deref_mut(),
                     &mut dz,
                 );
                 self.policy.input.vjp_acc(&dxin, &mut dsrc_total);
+                cur = prev;
             } else {
                 // s_0 was given (cached): nothing flows further back.
                 d = LstmState::zeros();
@@ -360,5 +418,38 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             }
         }
         Ok(if tape.prefix { d } else { LstmState::zeros() })
+    }
+    /// LSTM state `i` of a recorded rollout, recomputing its segment from the checkpoint when
+    /// the tape does not hold it (the same `Lstm::step` as the forward pass: the same bits;
+    /// `scratch` takes the gates).
+    fn state_at<const T: usize, const N: usize, const S: usize, const L: usize>(
+        &self,
+        tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+        i: usize,
+        scratch: &mut Gates<NH>,
+    ) -> LstmState<NH> {
+        if let Some(s) = tape.state(i) {
+            return *s;
+        }
+        let j = i / L;
+        let first = (j * L).max(tape.first());
+        let last = (j * L + L - 1).min(tape.steps);
+        let Some(&c) = tape.ckpt.get(j) else {
+            return LstmState::zeros();
+        };
+        tape.held = j;
+        let mut prev = c;
+        for n in first..=last {
+            let Some(slot) = tape.seg.get_mut(n % L) else {
+                break;
+            };
+            if n > first {
+                self.policy.lstm.step(&tape.xin[n - 1], &prev, slot, scratch);
+                prev = *slot;
+            } else {
+                *slot = prev;
+            }
+        }
+        tape.state(i).copied().unwrap_or(LstmState::zeros())
     }
 }

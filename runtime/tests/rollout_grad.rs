@@ -1,6 +1,6 @@
 //! End-to-end gradients of the closed loop against finite differences: ∂E[ρ]/∂head (smooth,
 //! and exact away from kinks), ∂loss/∂(LSTM, head, initial state) with teacher forcing and
-//! control seeds, and full vs recompute tapes.
+//! control seeds, and full vs recompute vs checkpointed tapes.
 
 mod closed_loop;
 
@@ -172,12 +172,116 @@ fn full_and_recompute_tapes_give_identical_gradients() {
             .value_and_grad(w.head.view(), &mut buf, Some(&mut gates), &mut g2)
             .unwrap();
         assert_eq!(r1.to_bits(), r2.to_bits());
-        for i in 0..2 {
-            let a: Vec<u32> = g1.tensor(i).iter().map(|v| v.to_bits()).collect();
-            let b: Vec<u32> = g2.tensor(i).iter().map(|v| v.to_bits()).collect();
-            assert_eq!(a, b);
+        assert_eq!(bits(&g1), bits(&g2));
+        // Checkpointed tapes (every split of the 13 states, gates recomputed or stored).
+        for (r, g) in [
+            checkpointed::<13, 1>(&est, &w, false),
+            checkpointed::<5, 3>(&est, &w, false),
+            checkpointed::<4, 4>(&est, &w, true),
+            checkpointed::<2, 7>(&est, &w, false),
+            checkpointed::<1, 13>(&est, &w, true),
+        ] {
+            assert_eq!(r.to_bits(), r1.to_bits());
+            assert_eq!(g, bits(&g1));
         }
     }
+}
+
+/// Every bit of a head gradient.
+fn bits(g: &DenseParams<NH, NU>) -> Vec<u32> {
+    (0..2)
+        .flat_map(|i| g.tensor(i).iter().map(|v| v.to_bits()))
+        .collect()
+}
+
+/// E[ρ] and the bits of its head gradient through a tape with `S` checkpoints of `L` states,
+/// twice over the same buffers (the second backward starts from the tape the first left).
+fn checkpointed<const S: usize, const L: usize>(
+    est: &Estimate<'_, '_, Bicycle, NX, NU, NH, T, CAP, NS>,
+    w: &Weights,
+    full: bool,
+) -> (f32, Vec<u32>) {
+    let mut buf = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, S, L>::new());
+    let mut gates = Box::new(GateTape::<NH, T>::new());
+    let mut out = Vec::new();
+    for _ in 0..2 {
+        let mut g = DenseParams::zeros();
+        let gt = full.then_some(&mut *gates);
+        let r = est
+            .value_and_grad(w.head.view(), &mut buf, gt, &mut g)
+            .unwrap();
+        out.push((r, bits(&g)));
+    }
+    assert_eq!(out[0].0.to_bits(), out[1].0.to_bits());
+    assert_eq!(out[0].1, out[1].1);
+    out.swap_remove(0)
+}
+
+/// All parameter gradients (LSTM, head, initial state, start-state adjoint) of a teacher-forced
+/// rollout from the initial state through a tape with `S` checkpoints of `L` states, as bits.
+fn training_grad_bits<const S: usize, const L: usize>(
+    tr: &Training,
+    init: &LstmState<NH>,
+) -> Vec<u32> {
+    let policy = tr.w.policy();
+    let r = Rollout {
+        policy: &policy,
+        dynamics: &Bicycle::PAPER,
+    };
+    let teacher = Teacher {
+        states: &tr.demo,
+        forced: &tr.forced,
+    };
+    let mut tape = Box::new(Tape::<NX, NU, NH, T, N, S, L>::new());
+    let start = Start::Initial {
+        x: tr.demo[0],
+        init,
+    };
+    r.forward(
+        tr.w.head.view(),
+        start,
+        &tr.dist,
+        Some(&teacher),
+        &mut tape,
+        None,
+    )
+    .unwrap();
+    let mut gx: Vec<[f32; NX]> = (0..=T).map(|k| [0.1 * k as f32, -0.2, 0.05, 0.3]).collect();
+    let gu: Vec<[f32; NU]> = (0..T).map(|k| [0.01 * k as f32, -0.02]).collect();
+    let mut gl = Box::new(LstmParams::<NX, NH>::zeros());
+    let mut gh = DenseParams::<NH, NU>::zeros();
+    let gi = r
+        .backward(
+            tr.w.head.view(),
+            &mut tape,
+            None,
+            Some(&teacher),
+            &mut gx,
+            Some(&gu),
+            Grads {
+                head: Some(&mut gh),
+                lstm: Some(&mut gl),
+            },
+        )
+        .unwrap();
+    let mut v = bits(&gh);
+    for i in 0..LstmParams::<NX, NH>::TENSORS {
+        v.extend(gl.tensor(i).iter().map(|x| x.to_bits()));
+    }
+    v.extend(gi.h.iter().chain(&gi.c).map(|x| x.to_bits()));
+    v.extend(gx.iter().flatten().map(|x| x.to_bits()));
+    v
+}
+
+#[test]
+fn checkpointed_tapes_give_identical_training_gradients() {
+    let tr = Training::new();
+    let init = lstm_state(31);
+    let want = training_grad_bits::<0, N>(&tr, &init);
+    assert_eq!(training_grad_bits::<13, 1>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<7, 2>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<3, 5>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<2, 8>(&tr, &init), want);
 }
 
 /// A training-style loss over a rollout from the initial state, with teacher forcing:
@@ -286,7 +390,7 @@ impl Training {
             *gi = r
                 .backward(
                     head.view(),
-                    &tape,
+                    &mut tape,
                     None,
                     Some(&teacher),
                     &mut gx,

@@ -4,14 +4,14 @@
 
 use cortex_m_rt::entry;
 use static_cell::{ConstStaticCell, StaticCell};
-use tfstl_episodes::fixed::h128::{EPISODES, NE, NH};
-use tfstl_episodes::fixed::{FwModel, FwScratch, FwState};
+use tfstl_episodes::fixed::h128::{EPISODES, NE, NH, State};
+use tfstl_episodes::fixed::{FwModel, FwScratch};
 use tfstl_firmware::closed_loop::{Variant, run};
 use tfstl_firmware::{blobs, expected};
 
 static MODEL: StaticCell<FwModel<'static, NH, NE>> = StaticCell::new();
 // `new()` is all zero bytes: the state lands in .bss, costing no flash.
-static STATE: ConstStaticCell<FwState<NH>> = ConstStaticCell::new(FwState::new());
+static STATE: ConstStaticCell<State> = ConstStaticCell::new(State::new());
 static SCRATCH: ConstStaticCell<FwScratch<NE>> = ConstStaticCell::new(FwScratch::zeros());
 
 #[entry]

@@ -249,7 +249,7 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         let loss = dl * rho_smooth;
         let d_init = r.backward(
             head,
-            &s.tape,
+            &mut s.tape,
             Some(&s.gates),
             None,
             gx,
@@ -329,7 +329,7 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         }
         let d_init = r.backward(
             head,
-            &s.tape,
+            &mut s.tape,
             Some(&s.gates),
             Some(&teacher),
             &mut s.gx[..k + 1],
