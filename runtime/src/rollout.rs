@@ -130,6 +130,18 @@ impl<
         }
     }
 
+    /// LSTM state `i` if its segment is held or it is a checkpoint (the first state of the
+    /// segment after the held one, during the backward pass).
+    fn state_ref(&self, i: usize) -> Option<&LstmState<NH>> {
+        self.state(i).or_else(|| {
+            if i % L == 0 && i >= self.first() && i <= self.steps {
+                self.ckpt.get(i / L)
+            } else {
+                None
+            }
+        })
+    }
+
     /// Number of recorded steps `K`.
     pub fn steps(&self) -> usize {
         self.steps
@@ -361,9 +373,15 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         let mut d = LstmState::<NH>::zeros();
         let mut dz: Gates<NH> = [[0.0; NH]; 4];
         let mut regates: Gates<NH> = [[0.0; NH]; 4];
-        // `cur`: s_k (state k + 1), the state after the step being reversed.
-        let mut cur = self.state_at(tape, steps, &mut regates);
         for k in (0..steps).rev() {
+            let lstm_step = k > 0 || tape.prefix;
+            // Hold the segment of s_{k−1} (state k), or of s_k when no LSTM step produced it;
+            // state k + 1 is then held too, or is the next segment's checkpoint.
+            self.hold(tape, if lstm_step { k } else { k + 1 }, &mut regates);
+            let tape = &*tape;
+            let Some(cur) = tape.state_ref(k + 1) else {
+                return Err(RolloutError::LengthMismatch);
+            };
             let forced = teacher.and_then(|t| t.source(k));
             let src = *forced.unwrap_or(&tape.x[k]);
             // Plant: x̂_{k+1} = f(src_k, ua_k).
@@ -385,8 +403,10 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             );
             let mut dsrc_total = dsrc;
             // LSTM step that produced s_k from s_{k-1} with input std(src_k).
-            if k > 0 || tape.prefix {
-                let prev = self.state_at(tape, k, &mut regates);
+            if lstm_step {
+                let Some(prev) = tape.state_ref(k) else {
+                    return Err(RolloutError::LengthMismatch);
+                };
                 let g = match gates {
                     Some(gt) => &gt.gates[k],
                     None => {
@@ -397,7 +417,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                 let mut dxin = [0.0; NX];
                 lstm.vjp(
                     &tape.xin[k],
-                    &prev,
+                    prev,
                     g,
                     &cur.c,
                     &mut d,
@@ -406,7 +426,6 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     &mut dz,
                 );
                 self.policy.input.vjp_acc(&dxin, &mut dsrc_total);
-                cur = prev;
             } else {
                 // s_0 was given (cached): nothing flows further back.
                 d = LstmState::zeros();
@@ -419,37 +438,38 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         }
         Ok(if tape.prefix { d } else { LstmState::zeros() })
     }
-    /// LSTM state `i` of a recorded rollout, recomputing its segment from the checkpoint when
-    /// the tape does not hold it (the same `Lstm::step` as the forward pass: the same bits;
-    /// `scratch` takes the gates).
-    fn state_at<const T: usize, const N: usize, const S: usize, const L: usize>(
+    /// Makes the tape hold the segment of LSTM state `i`, recomputing it from its checkpoint
+    /// when needed (the same `Lstm::step` as the forward pass: the same bits; `scratch` takes
+    /// the gates).
+    fn hold<const T: usize, const N: usize, const S: usize, const L: usize>(
         &self,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
         i: usize,
         scratch: &mut Gates<NH>,
-    ) -> LstmState<NH> {
-        if let Some(s) = tape.state(i) {
-            return *s;
-        }
+    ) {
         let j = i / L;
+        if j == tape.held {
+            return;
+        }
         let first = (j * L).max(tape.first());
         let last = (j * L + L - 1).min(tape.steps);
-        let Some(&c) = tape.ckpt.get(j) else {
-            return LstmState::zeros();
+        let Some(c) = tape.ckpt.get(j) else {
+            return;
         };
+        let mut prev = *c;
         tape.held = j;
-        let mut prev = c;
         for n in first..=last {
             let Some(slot) = tape.seg.get_mut(n % L) else {
                 break;
             };
             if n > first {
-                self.policy.lstm.step(&tape.xin[n - 1], &prev, slot, scratch);
+                self.policy
+                    .lstm
+                    .step(&tape.xin[n - 1], &prev, slot, scratch);
                 prev = *slot;
             } else {
                 *slot = prev;
             }
         }
-        tape.state(i).copied().unwrap_or(LstmState::zeros())
     }
 }
