@@ -113,10 +113,10 @@ impl<
         if let Some(slot) = self.seg.get_mut(i % L) {
             *slot = *s;
         }
-        if i % L == 0 || i == self.first() {
-            if let Some(c) = self.ckpt.get_mut(j) {
-                *c = *s;
-            }
+        if (i.is_multiple_of(L) || i == self.first())
+            && let Some(c) = self.ckpt.get_mut(j)
+        {
+            *c = *s;
         }
         self.held = j;
     }
@@ -134,7 +134,7 @@ impl<
     /// segment after the held one, during the backward pass).
     fn state_ref(&self, i: usize) -> Option<&LstmState<NH>> {
         self.state(i).or_else(|| {
-            if i % L == 0 && i >= self.first() && i <= self.steps {
+            if i.is_multiple_of(L) && i >= self.first() && i <= self.steps {
                 self.ckpt.get(i / L)
             } else {
                 None
