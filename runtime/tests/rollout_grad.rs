@@ -8,6 +8,7 @@ use closed_loop::*;
 use tfstl::adapt::{AdaptBuffers, Estimate};
 use tfstl::dynamics::Bicycle;
 use tfstl::nn::{DenseParams, LstmParams, LstmState, ParamSet};
+use tfstl::policy::Policy;
 use tfstl::robustness::{TrajectoryBuffers, robustness, robustness_grad};
 use tfstl::rollout::{GateTape, Grads, Rollout, Start, Tape, Teacher};
 use tfstl::stl::Mode;
@@ -224,28 +225,8 @@ fn training_grad_bits<const S: usize, const L: usize>(
     init: &LstmState<NH>,
 ) -> Vec<u32> {
     let policy = tr.w.policy();
-    let r = Rollout {
-        policy: &policy,
-        dynamics: &Bicycle::PAPER,
-    };
-    let teacher = Teacher {
-        states: &tr.demo,
-        forced: &tr.forced,
-    };
     let mut tape = Box::new(Tape::<NX, NU, NH, T, N, S, L>::new());
-    let start = Start::Initial {
-        x: tr.demo[0],
-        init,
-    };
-    r.forward(
-        tr.w.head.view(),
-        start,
-        &tr.dist,
-        Some(&teacher),
-        &mut tape,
-        None,
-    )
-    .unwrap();
+    let (r, teacher) = tr.record(&policy, &tr.w.head, init, &mut tape);
     let mut gx: Vec<[f32; NX]> = (0..=T).map(|k| [0.1 * k as f32, -0.2, 0.05, 0.3]).collect();
     let gu: Vec<[f32; NU]> = (0..T).map(|k| [0.01 * k as f32, -0.02]).collect();
     let mut gl = Box::new(LstmParams::<NX, NH>::zeros());
@@ -309,6 +290,32 @@ impl Training {
         }
     }
 
+    /// Records the teacher-forced rollout from `init` with `policy` and `head` on `tape`;
+    /// returns the closed loop and the teacher for the backward pass.
+    fn record<'p, 'w, const S: usize, const L: usize>(
+        &'p self,
+        policy: &'p Policy<'w, NX, NU, NH>,
+        head: &DenseParams<NH, NU>,
+        init: &LstmState<NH>,
+        tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+    ) -> (Rollout<'p, 'w, Bicycle, NX, NU, NH>, Teacher<'p, NX>) {
+        let r = Rollout {
+            policy,
+            dynamics: &Bicycle::PAPER,
+        };
+        let teacher = Teacher {
+            states: &self.demo,
+            forced: &self.forced,
+        };
+        let start = Start::Initial {
+            x: self.demo[0],
+            init,
+        };
+        r.forward(head.view(), start, &self.dist, Some(&teacher), tape, None)
+            .unwrap();
+        (r, teacher)
+    }
+
     fn loss(
         &self,
         lstm: &LstmParams<NX, NH>,
@@ -322,28 +329,8 @@ impl Training {
     ) -> f64 {
         let mut policy = self.w.policy();
         policy.lstm = lstm.view();
-        let r = Rollout {
-            policy: &policy,
-            dynamics: &Bicycle::PAPER,
-        };
-        let teacher = Teacher {
-            states: &self.demo,
-            forced: &self.forced,
-        };
         let mut tape = Box::new(Tape::<NX, NU, NH, T, N>::new());
-        let start = Start::Initial {
-            x: self.demo[0],
-            init,
-        };
-        r.forward(
-            head.view(),
-            start,
-            &self.dist,
-            Some(&teacher),
-            &mut tape,
-            None,
-        )
-        .unwrap();
+        let (r, teacher) = self.record(&policy, head, init, &mut tape);
         let mode = Mode::Smooth { beta: 3.0 };
         let mut buf = Box::new(TrajectoryBuffers::<NX, N, NS, CAP>::new());
         let pred = &tape.states()[1..];
