@@ -13,8 +13,9 @@ use tfstl::model::{Model, NU, NX};
 
 /// Environment parameters (`[x_cov]`), the MLP encoder's input.
 pub const NP: usize = 1;
-/// Formula capacity (the coverage spec has 15 nodes).
-pub const CAP: usize = 16;
+/// Formula capacity: the coverage spec's 15 nodes exactly (each node costs two trace rows of
+/// `N` samples in the robustness scratch).
+pub const CAP: usize = 15;
 /// Signal capacity.
 pub const NS: usize = 4;
 /// Signal-template terms.

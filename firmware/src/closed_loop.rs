@@ -123,20 +123,7 @@ pub fn run<const NH: usize, const NE: usize, const S: usize, const L: usize>(
         fpu.fpscr,
         if fpu_ok { "ok" } else { "FAILED" }
     );
-    let t0 = clock.ticks();
-    let decoded =
-        tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(v.blob);
-    let instr = Clock::instructions(t0, clock.ticks());
-    let model: &FwModel<'static, NH, NE> = match decoded {
-        Ok(d) => {
-            hprintln!("decode instr={} ok", instr);
-            model.init(d.model)
-        }
-        Err(e) => {
-            hprintln!("decode FAILED {}", e);
-            crate::board::exit(false)
-        }
-    };
+    let model = decode_into(v.blob, model, &clock);
     // Stack of start-up and decoding, then paint again for the control loop alone.
     let boot_stack = crate::stack::peak();
     crate::stack::paint();
@@ -158,7 +145,7 @@ pub fn run<const NH: usize, const NE: usize, const S: usize, const L: usize>(
             clock: &clock,
             start: 0,
         };
-        match run_episode(model, ep, &[ep.x_cov], scratch, st, &mut probe) {
+        match episode(model, ep, scratch, st, &mut probe) {
             Ok(r) => {
                 let want = v.expected.get(i);
                 let same = want.is_some_and(|w| {
@@ -200,4 +187,38 @@ pub fn run<const NH: usize, const NE: usize, const S: usize, const L: usize>(
         if ok { "ok" } else { "FAILED" }
     );
     crate::board::exit(ok)
+}
+
+/// Decodes the blob straight into the model's `static` (its own frame, not the loop's).
+#[inline(never)]
+fn decode_into<const NH: usize, const NE: usize>(
+    blob: &'static [u8],
+    model: &'static StaticCell<FwModel<'static, NH, NE>>,
+    clock: &Clock,
+) -> &'static FwModel<'static, NH, NE> {
+    let t0 = clock.ticks();
+    let decoded = tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(blob);
+    let instr = Clock::instructions(t0, clock.ticks());
+    match decoded {
+        Ok(d) => {
+            hprintln!("decode instr={} ok", instr);
+            model.init(d.model)
+        }
+        Err(e) => {
+            hprintln!("decode FAILED {}", e);
+            crate::board::exit(false)
+        }
+    }
+}
+
+/// One episode (its own frame, not the decoder's).
+#[inline(never)]
+fn episode<const NH: usize, const NE: usize, const S: usize, const L: usize>(
+    model: &FwModel<'static, NH, NE>,
+    ep: &Episode,
+    scratch: &mut FwScratch<NE>,
+    st: &mut FwState<NH, S, L>,
+    probe: &mut StepCounter<'_>,
+) -> Result<tfstl_episodes::EpisodeResult, EpisodeError> {
+    run_episode(model, ep, &[ep.x_cov], scratch, st, probe)
 }

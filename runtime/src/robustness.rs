@@ -45,12 +45,14 @@ impl From<StlError> for RobustnessError {
 
 /// Caller-owned buffers for judging trajectories of up to `N` states with `NS` signals and a
 /// formula of up to `CAP` nodes.
+///
+/// The trajectory itself is not copied: the signals are evaluated on the history and the
+/// prediction where they lie (`NX` only types the states).
 pub struct TrajectoryBuffers<const NX: usize, const N: usize, const NS: usize, const CAP: usize> {
-    traj: [[f32; NX]; N],
     sig: [[f32; N]; NS],
     dsig: [[f32; N]; NS],
-    dstates: [[f32; NX]; N],
     stl: StlScratch<CAP, N>,
+    _states: core::marker::PhantomData<[f32; NX]>,
 }
 
 impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize>
@@ -59,15 +61,14 @@ impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize>
     /// Zeroed buffers (usable in a `static`).
     pub const fn new() -> Self {
         TrajectoryBuffers {
-            traj: [[0.0; NX]; N],
             sig: [[0.0; N]; NS],
             dsig: [[0.0; N]; NS],
-            dstates: [[0.0; NX]; N],
             stl: StlScratch::new(),
+            _states: core::marker::PhantomData,
         }
     }
 
-    /// Copies `history ⧺ predicted` and evaluates the signals; returns the length `n`.
+    /// Evaluates the signals on `history ⧺ predicted`; returns the length `n`.
     fn load(
         &mut self,
         signals: &SignalSet<NS>,
@@ -78,16 +79,11 @@ impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize>
         if n == 0 || n > N || signals.len() > NS {
             return Err(RobustnessError::BadLength);
         }
-        self.traj[..history.len()].copy_from_slice(history);
-        self.traj[history.len()..n].copy_from_slice(predicted);
-        let ns = signals.len();
-        signals.eval_states(&self.traj[..n], &mut self.sig.as_flattened_mut()[..ns * n])?;
+        let sig = &mut self.sig.as_flattened_mut()[..signals.len() * n];
+        for (t, x) in history.iter().chain(predicted).enumerate() {
+            signals.eval_at(x, t, n, sig)?;
+        }
         Ok(n)
-    }
-
-    /// The trajectory loaded by the last evaluation.
-    pub fn trajectory(&self, n: usize) -> &[[f32; NX]] {
-        &self.traj[..n.min(N)]
     }
 }
 
@@ -134,13 +130,12 @@ pub fn robustness_grad<const NX: usize, const N: usize, const NS: usize, const C
     let s = Signals::new(&buf.sig.as_flattened()[..ns * n], n)?;
     let dsig = &mut buf.dsig.as_flattened_mut()[..ns * n];
     let rho = formula.gradient(s, mode, &mut buf.stl.workspace(), dsig)?;
-    let dst = &mut buf.dstates[..n];
-    dst.fill([0.0; NX]);
-    signals.vjp_states(&buf.traj[..n], dsig, dst)?;
     let h = history.len();
-    for k in 1..gx.len() {
+    for (k, (x, g)) in predicted.iter().zip(&mut gx[1..]).enumerate() {
+        let mut d = [0.0; NX];
+        signals.vjp_at(x, dsig, h + k, n, &mut d)?;
         for i in 0..NX {
-            gx[k][i] += scale * dst[h + k - 1][i];
+            g[i] += scale * d[i];
         }
     }
     Ok(rho)

@@ -16,9 +16,11 @@
 //! Two tape modes give bit-identical gradients: *full* keeps the LSTM gate activations of every
 //! step in a [`GateTape`]; *recompute* keeps only the states (in the [`Tape`]) and recomputes
 //! the gates during the backward pass — for the paper's NH = 128, T = 55 the whole tape is
-//! ≈ 61 KB. A [`Tape`] with checkpoints keeps the LSTM states of one segment only and
+//! ≈ 59.6 KB. A [`Tape`] with checkpoints keeps the LSTM states of one segment only and
 //! recomputes the others from their first state (the same bits again, for one more LSTM step
-//! per backward step): the NH = 32 firmware's tape is 7.4 KB instead of 17.9 KB.
+//! per backward step): the NH = 32 firmware's tape is 6.1 KB instead of 16.6 KB. The LSTM
+//! inputs and the applied controls are not stored: the backward pass recomputes them from the
+//! states, controls and disturbances with the forward pass's code.
 
 use crate::dynamics::Dynamics;
 use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState};
@@ -51,14 +53,10 @@ pub struct Tape<
     prefix: bool,
     /// Predicted states `x̂_0 ..= x̂_K`.
     pub x: [[f32; NX]; N],
-    /// Standardised LSTM input of each step.
-    pub xin: [[f32; NX]; T],
     /// Head outputs (commanded controls and their tanh).
     pub head: [HeadOut<NU>; T],
     /// Disturbances applied at each step.
     pub w: [[f32; NU]; T],
-    /// Applied controls `actuate(u_k, w_k)`.
-    pub ua: [[f32; NU]; T],
     /// `ckpt[j]`: the first recorded LSTM state of segment `j` (states `j·L ..`).
     ckpt: [LstmState<NH>; S],
     /// The LSTM states of segment `held`: state `i` at `seg[i % L]`.
@@ -89,13 +87,11 @@ impl<
             steps: 0,
             prefix: false,
             x: [[0.0; NX]; N],
-            xin: [[0.0; NX]; T],
             head: [HeadOut {
                 u: [0.0; NU],
                 th: [0.0; NU],
             }; T],
             w: [[0.0; NU]; T],
-            ua: [[0.0; NU]; T],
             ckpt: [LstmState::zeros(); S],
             seg: [LstmState::zeros(); L],
             held: 0,
@@ -324,7 +320,6 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             let src = *teacher.and_then(|t| t.source(k)).unwrap_or(&tape.x[k]);
             if k > 0 || prefix {
                 let xin = self.policy.input.apply(&src);
-                tape.xin[k] = xin;
                 let g = match gates.as_deref_mut() {
                     Some(gt) => &mut gt.gates[k],
                     None => &mut scratch,
@@ -338,7 +333,6 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             let ua = self.dynamics.actuate(&out.u, &w[k]);
             tape.head[k] = out;
             tape.w[k] = w[k];
-            tape.ua[k] = ua;
             tape.x[k + 1] = self.dynamics.step(&src, &ua);
         }
         Ok(())
@@ -377,15 +371,22 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             let lstm_step = k > 0 || tape.prefix;
             // Hold the segment of s_{k−1} (state k), or of s_k when no LSTM step produced it;
             // state k + 1 is then held too, or is the next segment's checkpoint.
-            self.hold(tape, if lstm_step { k } else { k + 1 }, &mut regates);
+            self.hold(
+                tape,
+                teacher,
+                if lstm_step { k } else { k + 1 },
+                &mut regates,
+            );
             let tape = &*tape;
             let Some(cur) = tape.state_ref(k + 1) else {
                 return Err(RolloutError::LengthMismatch);
             };
             let forced = teacher.and_then(|t| t.source(k));
             let src = *forced.unwrap_or(&tape.x[k]);
-            // Plant: x̂_{k+1} = f(src_k, ua_k).
-            let (dsrc, dua) = self.dynamics.step_vjp(&src, &tape.ua[k], &gx[k + 1]);
+            // Plant: x̂_{k+1} = f(src_k, ua_k); `ua_k` and the LSTM input are recomputed, not
+            // stored (the same code as the forward pass: the same bits).
+            let ua = self.dynamics.actuate(&tape.head[k].u, &tape.w[k]);
+            let (dsrc, dua) = self.dynamics.step_vjp(&src, &ua, &gx[k + 1]);
             let mut du = self.dynamics.actuate_vjp(&tape.head[k].u, &tape.w[k], &dua);
             if let Some(gu) = gu {
                 for i in 0..NU {
@@ -407,16 +408,17 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                 let Some(prev) = tape.state_ref(k) else {
                     return Err(RolloutError::LengthMismatch);
                 };
+                let xin = self.policy.input.apply(&src);
                 let g = match gates {
                     Some(gt) => &gt.gates[k],
                     None => {
-                        lstm.gates(&tape.xin[k], &prev.h, &mut regates);
+                        lstm.gates(&xin, &prev.h, &mut regates);
                         &regates
                     }
                 };
                 let mut dxin = [0.0; NX];
                 lstm.vjp(
-                    &tape.xin[k],
+                    &xin,
                     prev,
                     g,
                     &cur.c,
@@ -444,6 +446,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
     fn hold<const T: usize, const N: usize, const S: usize, const L: usize>(
         &self,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+        teacher: Option<&Teacher<'_, NX>>,
         i: usize,
         scratch: &mut Gates<NH>,
     ) {
@@ -463,9 +466,11 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                 break;
             };
             if n > first {
-                self.policy
-                    .lstm
-                    .step(&tape.xin[n - 1], &prev, slot, scratch);
+                let src = teacher
+                    .and_then(|t| t.source(n - 1))
+                    .unwrap_or(&tape.x[n - 1]);
+                let xin = self.policy.input.apply(src);
+                self.policy.lstm.step(&xin, &prev, slot, scratch);
                 prev = *slot;
             } else {
                 *slot = prev;

@@ -10,7 +10,7 @@ use tfstl::controller::{ControllerState, Strategy};
 use tfstl::encoder::{Cnn, CnnParams, CnnScratch, InitStateParams, MlpEncoder, MlpEncoderTape};
 use tfstl::model::ModelParams;
 use tfstl::nn::{DenseParams, LstmParams, ParamSet};
-use tfstl::weights::{AlignedBlob, BlobError, decode, encode};
+use tfstl::weights::{AlignedBlob, BlobError, Body, HEADER_LEN, decode, encode};
 use tfstl_tests::mutate::{self, RawBlob};
 use tfstl_tests::tiny::{self, CAP, NE, NH, NP, NS, NT};
 
@@ -116,6 +116,22 @@ fn seeds_decode_and_the_mirror_writes_them_back() {
     }
 }
 
+/// Errors a decoder reports only after the body parsed.
+fn after_body(e: &BlobError) -> bool {
+    matches!(
+        e,
+        BlobError::Inconsistent { .. }
+            | BlobError::Config(_)
+            | BlobError::MissingTensor { .. }
+            | BlobError::TensorShape { .. }
+            | BlobError::NonFinite { .. }
+            | BlobError::Misaligned { .. }
+            | BlobError::UnexpectedTensor
+            | BlobError::DuplicateTensor
+            | BlobError::TooManyTensors
+    )
+}
+
 fn property(cases: u32, f: impl Fn(&mut tfstl::rng::Rng, &[u8]) -> Vec<u8>, raw: bool) -> Seen {
     let seeds = [mlp_seed(), cnn_seed()];
     let seen = Mutex::new(Seen::default());
@@ -129,6 +145,17 @@ fn property(cases: u32, f: impl Fn(&mut tfstl::rng::Rng, &[u8]) -> Vec<u8>, raw:
             let mut rng = tfstl::rng::Rng::new(s);
             let bytes = f(&mut rng, &seeds[which]);
             let r = decode_and_run(&bytes);
+            // The decoder walks the tensor sequence in place; it must accept exactly the bodies
+            // that parse as a collected `Body`.
+            let collected = bytes
+                .get(HEADER_LEN..)
+                .map(|b| postcard::from_bytes::<Body<CAP, NS, NT>>(b).is_ok());
+            match &r[which] {
+                Err(BlobError::Malformed) => prop_assert_eq!(collected, Some(false)),
+                Ok(()) => prop_assert_eq!(collected, Some(true)),
+                Err(e) if after_body(e) => prop_assert_eq!(collected, Some(true), "{:?}", e),
+                Err(_) => {}
+            }
             if raw {
                 prop_assert!(
                     r.iter().all(Result::is_err),

@@ -301,13 +301,30 @@ impl<const NS: usize> SignalSet<NS> {
         out: &mut [f32],
     ) -> Result<(), SignalError> {
         let n = states.len();
-        if out.len() != self.maps.len() * n {
+        for (t, x) in states.iter().enumerate() {
+            self.eval_at(x, t, n, out)?;
+        }
+        if n == 0 && !out.is_empty() {
             return Err(SignalError::LengthMismatch);
         }
-        for (map, row) in self.maps.iter().zip(out.chunks_exact_mut(n.max(1))) {
-            for (o, x) in row.iter_mut().zip(states) {
-                *o = map.eval(x);
-            }
+        Ok(())
+    }
+
+    /// Evaluates every signal on state `x`, sample `t` of `n`, into column `t` of `out`
+    /// (laid out `[signal][t]`, `out.len() == len() · n`), so a trajectory held in pieces needs
+    /// no contiguous copy.
+    pub fn eval_at<const NX: usize>(
+        &self,
+        x: &[f32; NX],
+        t: usize,
+        n: usize,
+        out: &mut [f32],
+    ) -> Result<(), SignalError> {
+        if out.len() != self.maps.len() * n || t >= n {
+            return Err(SignalError::LengthMismatch);
+        }
+        for (map, row) in self.maps.iter().zip(out.chunks_exact_mut(n)) {
+            row[t] = map.eval(x);
         }
         Ok(())
     }
@@ -324,11 +341,30 @@ impl<const NS: usize> SignalSet<NS> {
         if dsignals.len() != self.maps.len() * n || dstates.len() != n {
             return Err(SignalError::LengthMismatch);
         }
-        for (map, row) in self.maps.iter().zip(dsignals.chunks_exact(n.max(1))) {
-            for ((g, x), d) in row.iter().zip(states).zip(dstates.iter_mut()) {
-                if *g != 0.0 {
-                    map.vjp(x, *g, d);
-                }
+        for (t, (x, d)) in states.iter().zip(dstates.iter_mut()).enumerate() {
+            self.vjp_at(x, dsignals, t, n, d)?;
+        }
+        Ok(())
+    }
+
+    /// Accumulates into `d` the gradient at state `x`, sample `t` of `n`, of signal gradients
+    /// `dsignals` (laid out `[signal][t]`), adding the signals in index order (the same bits
+    /// as [`SignalSet::vjp_states`] at that sample).
+    pub fn vjp_at<const NX: usize>(
+        &self,
+        x: &[f32; NX],
+        dsignals: &[f32],
+        t: usize,
+        n: usize,
+        d: &mut [f32; NX],
+    ) -> Result<(), SignalError> {
+        if dsignals.len() != self.maps.len() * n || t >= n {
+            return Err(SignalError::LengthMismatch);
+        }
+        for (map, row) in self.maps.iter().zip(dsignals.chunks_exact(n)) {
+            let g = row[t];
+            if g != 0.0 {
+                map.vjp(x, g, d);
             }
         }
         Ok(())

@@ -1,8 +1,8 @@
 //! Blob bytes → a [`Model`] whose weights are views into the blob. No heap, no panics.
 
 use super::header::{HEADER_LEN, Header, ShapeKey, encoder_kind};
-use super::tensors::{CNN_ENCODER, HEAD, INIT, LSTM, MLP_ENCODER, TensorReader};
-use super::wire::{Body, Provenance};
+use super::tensors::{CNN_ENCODER, HEAD, INIT, LSTM, MLP_ENCODER, TensorList, TensorReader};
+use super::wire::{BodyHead, Provenance};
 use super::{BlobError, ShapeField};
 use crate::dynamics::Dynamics;
 use crate::encoder::{Cnn, InitNet, InitState, MlpEncoder};
@@ -19,11 +19,11 @@ pub trait BlobEncoder<'a, const NE: usize>: EnvEncoder<NE> + Sized {
     /// Image side (CNN) or 0.
     const IMAGE: u16;
     /// Reads the encoder's tensors.
-    fn read(t: &mut TensorReader<'a, '_>) -> Result<Self, BlobError>;
+    fn read(t: &mut TensorReader<'a>) -> Result<Self, BlobError>;
 }
 
 fn dense<'a, const NI: usize, const NO: usize>(
-    t: &mut TensorReader<'a, '_>,
+    t: &mut TensorReader<'a>,
     w: &'static str,
     b: &'static str,
 ) -> Result<Dense<'a, NI, NO>, BlobError> {
@@ -38,7 +38,7 @@ impl<'a, const NP: usize, const NE: usize> BlobEncoder<'a, NE> for MlpEncoder<'a
     const ENV_IN: u16 = NP as u16;
     const IMAGE: u16 = 0;
 
-    fn read(t: &mut TensorReader<'a, '_>) -> Result<Self, BlobError> {
+    fn read(t: &mut TensorReader<'a>) -> Result<Self, BlobError> {
         let n = MLP_ENCODER;
         Ok(MlpEncoder {
             l0: dense(t, n[0], n[1])?,
@@ -63,7 +63,7 @@ impl<
     const ENV_IN: u16 = C as u16;
     const IMAGE: u16 = S as u16;
 
-    fn read(t: &mut TensorReader<'a, '_>) -> Result<Self, BlobError> {
+    fn read(t: &mut TensorReader<'a>) -> Result<Self, BlobError> {
         let n = CNN_ENCODER;
         Ok(Cnn {
             conv1_w: t.get(n[0], &[C1, C, K, K])?,
@@ -79,7 +79,7 @@ impl<
 }
 
 fn init_net<'a, const NE: usize, const NH: usize>(
-    t: &mut TensorReader<'a, '_>,
+    t: &mut TensorReader<'a>,
     n: &[&'static str],
 ) -> Result<InitNet<'a, NE, NX, NH>, BlobError> {
     Ok(InitNet {
@@ -198,8 +198,10 @@ pub fn decode<
             found: crc,
         });
     }
-    let body: Body<'a, CAP, NS, NT> =
-        postcard::from_bytes(rest).map_err(|_| BlobError::Malformed)?;
+    // The body is a `Body`; its tensor sequence is walked in place rather than collected.
+    let (body, tensors): (BodyHead<'a, CAP, NS, NT>, _) =
+        postcard::take_from_bytes(rest).map_err(|_| BlobError::Malformed)?;
+    let tensors = TensorList::parse(tensors)?;
     let k = header.key;
     let consistent = [
         (ShapeField::Horizon, body.config.horizon as usize, k.horizon),
@@ -218,7 +220,7 @@ pub fn decode<
     }
     let config: ModelConfig<CAP, NS, NT> = body.config.into();
     config.check().map_err(BlobError::Config)?;
-    let mut t = TensorReader::new(&body.tensors)?;
+    let mut t = TensorReader::new(tensors)?;
     let encoder = E::read(&mut t)?;
     let init = InitState {
         h: init_net(&mut t, &INIT[..7])?,

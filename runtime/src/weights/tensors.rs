@@ -2,7 +2,7 @@
 //! reader that turns named byte strings into typed weight views.
 
 use super::BlobError;
-use super::wire::{MAX_RANK, TensorWire};
+use super::wire::{MAX_RANK, MAX_TENSORS, TensorWire};
 use crate::model::{NU, NX};
 
 /// Tensor names of the MLP encoder.
@@ -100,21 +100,72 @@ pub fn cnn_shapes(c: usize, c1: usize, k: usize) -> [Shape; 8] {
     ]
 }
 
+/// The tensors of a body, read in place: the postcard sequence is walked on demand instead of
+/// collected, so decoding needs no table of [`MAX_TENSORS`] entries on the stack.
+#[derive(Clone, Copy, Debug)]
+pub struct TensorList<'a> {
+    /// The first element's bytes onwards.
+    bytes: &'a [u8],
+    /// Elements.
+    count: usize,
+}
+
+impl<'a> TensorList<'a> {
+    /// Parses the sequence at the start of `bytes` (postcard: a varint count, then the
+    /// elements); [`BlobError::Malformed`] when an element does not parse or there are more
+    /// than [`MAX_TENSORS`] — the same blobs a `heapless::Vec<TensorWire, MAX_TENSORS>` rejects.
+    pub fn parse(bytes: &'a [u8]) -> Result<Self, BlobError> {
+        let (count, bytes) =
+            postcard::take_from_bytes::<u32>(bytes).map_err(|_| BlobError::Malformed)?;
+        let count = count as usize;
+        if count > MAX_TENSORS {
+            return Err(BlobError::Malformed);
+        }
+        let mut rest = bytes;
+        for _ in 0..count {
+            let (_, r) = postcard::take_from_bytes::<TensorWire<'a>>(rest)
+                .map_err(|_| BlobError::Malformed)?;
+            rest = r;
+        }
+        Ok(TensorList { bytes, count })
+    }
+
+    /// Number of tensors.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// The tensors in blob order.
+    pub fn iter(&self) -> impl Iterator<Item = TensorWire<'a>> + use<'a> {
+        let mut rest = self.bytes;
+        (0..self.count).map_while(move |_| {
+            let (t, r) = postcard::take_from_bytes::<TensorWire<'a>>(rest).ok()?;
+            rest = r;
+            Some(t)
+        })
+    }
+}
+
 /// Reads typed views out of a body's tensors, checking name, shape, alignment and finiteness,
 /// and that every tensor is used exactly once.
-pub struct TensorReader<'a, 'b> {
-    list: &'b [TensorWire<'a>],
+pub struct TensorReader<'a> {
+    list: TensorList<'a>,
     used: u64,
 }
 
-impl<'a, 'b> TensorReader<'a, 'b> {
+impl<'a> TensorReader<'a> {
     /// Wraps the tensors of a body; rejects duplicate names.
-    pub fn new(list: &'b [TensorWire<'a>]) -> Result<Self, BlobError> {
+    pub fn new(list: TensorList<'a>) -> Result<Self, BlobError> {
         if list.len() > 64 {
             return Err(BlobError::TooManyTensors);
         }
         for (i, t) in list.iter().enumerate() {
-            if list[..i].iter().any(|u| u.name == t.name) {
+            if list.iter().take(i).any(|u| u.name == t.name) {
                 return Err(BlobError::DuplicateTensor);
             }
         }

@@ -126,3 +126,13 @@ pub struct Body<'a, const CAP: usize, const NS: usize, const NT: usize> {
     #[serde(borrow)]
     pub tensors: heapless::Vec<TensorWire<'a>, MAX_TENSORS>,
 }
+
+/// The fields of a [`Body`] before its tensors (what a decoder reads before walking them).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+pub(crate) struct BodyHead<'a, const CAP: usize, const NS: usize, const NT: usize> {
+    /// Configuration.
+    pub config: ConfigWire<CAP, NS, NT>,
+    /// Provenance.
+    #[serde(borrow)]
+    pub provenance: Provenance<'a>,
+}
