@@ -70,10 +70,10 @@ step "firmware: on-target tests under QEMU (cargo test)"
 # checks its trajectory hashes against the host's, computed by its build script), compares them
 # again with tfstl-tools' host simulation, reads flash/RAM from the ELF and compares the
 # footprint with the committed snapshot (fails on growth > 2 %). Deadlines at 168 MHz, CPI 1.
-step "firmware h32: closed loop, host = target, latency (M = 1), footprint snapshot"
+step "firmware h32: closed loop, host = target, latency (M = 1), footprint snapshot, flash <= 128 KiB, RAM <= 32 KiB"
 timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
   --weights weights/coverage-h32.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
-  --flash-kib 128 --ram-kib 192 --snapshot firmware/footprint-h32.txt
+  --flash-kib 128 --ram-kib 32 --snapshot firmware/footprint-h32.txt
 
 step "firmware h128: closed loop, host = target, latency (TF, TF*-1 at M = 1), footprint snapshot"
 timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
