@@ -301,11 +301,11 @@ impl<const NS: usize> SignalSet<NS> {
         out: &mut [f32],
     ) -> Result<(), SignalError> {
         let n = states.len();
+        if out.len() != self.maps.len() * n {
+            return Err(SignalError::LengthMismatch);
+        }
         for (t, x) in states.iter().enumerate() {
             self.eval_at(x, t, n, out)?;
-        }
-        if n == 0 && !out.is_empty() {
-            return Err(SignalError::LengthMismatch);
         }
         Ok(())
     }

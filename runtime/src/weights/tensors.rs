@@ -121,13 +121,12 @@ impl<'a> TensorList<'a> {
         if count > MAX_TENSORS {
             return Err(BlobError::Malformed);
         }
-        let mut rest = bytes;
-        for _ in 0..count {
-            let (_, r) = postcard::take_from_bytes::<TensorWire<'a>>(rest)
-                .map_err(|_| BlobError::Malformed)?;
-            rest = r;
+        let list = TensorList { bytes, count };
+        // `iter` stops at the first element that does not parse.
+        if list.iter().count() != count {
+            return Err(BlobError::Malformed);
         }
-        Ok(TensorList { bytes, count })
+        Ok(list)
     }
 
     /// Number of tensors.
