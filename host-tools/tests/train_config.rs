@@ -21,6 +21,7 @@ fn minimal_config_has_the_papers_defaults_and_round_trips() {
     assert_eq!(c.total_epochs(), 300);
     assert_eq!(c.adversarial.n_adv, 128);
     assert_eq!(c.loss.gamma_imit, 0.5);
+    assert_eq!(c.loss.open_loop, 0.0, "the paper's recipe has no open-loop loss");
     assert_eq!(c.loss.gamma.end, 1.4);
     assert_eq!((c.loss.beta.start, c.loss.beta.end), (0.1, 50.0));
     assert_eq!((c.loss.p_own.start, c.loss.p_own.end), (0.1, 1.0));
@@ -35,6 +36,18 @@ fn minimal_config_has_the_papers_defaults_and_round_trips() {
             .join(f);
         let c = TrainConfig::from_path(&p).unwrap();
         assert_eq!(c.total_epochs(), 300, "{f}");
+    }
+}
+
+#[test]
+fn open_loop_weight_is_read_and_checked() {
+    let c = TrainConfig::from_toml(&format!("{MINIMAL}[loss]\nopen_loop = 1.5\n"), "ol").unwrap();
+    assert_eq!(c.loss.open_loop, 1.5);
+    for v in ["-1.0", "nan", "inf"] {
+        let e = TrainConfig::from_toml(&format!("{MINIMAL}[loss]\nopen_loop = {v}\n"), "ol")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("loss.open_loop"), "{v}: {e}");
     }
 }
 

@@ -1,6 +1,6 @@
-//! The training objective end to end — encoder → init nets → rollout → smooth STL loss plus
-//! the imitation loss with teacher forcing — against central finite differences of every
-//! parameter of the model.
+//! The training objective end to end — encoder → init nets → rollout → smooth STL loss, the
+//! open-loop loss (the undisturbed plan executed blind) and the imitation loss with teacher
+//! forcing — against central finite differences of every parameter of the model.
 
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::MlpEncoderTape;
@@ -14,6 +14,7 @@ const STEPS: usize = 16;
 const BETA: f32 = 3.0;
 const GAMMA: f32 = 0.7;
 const GAMMA_IMIT: f32 = 0.5;
+const OPEN_LOOP: f32 = 0.6;
 /// `|analytic − fd| ≤ ATOL + RTOL · |fd|` for f32 evaluations differenced at `H`.
 const H: f32 = 1e-3;
 const ATOL: f64 = 2e-3;
@@ -76,6 +77,11 @@ fn loss(p: &Params, c: &Case, grads: Option<&mut Params>) -> f64 {
             &signals, &code, &c.x0, &c.w, BETA, 1.0, &mut s, &mut g, &mut dcode,
         )
         .unwrap();
+    let blind = core
+        .open_loop(
+            &signals, &code, &c.x0, &c.w, BETA, OPEN_LOOP, &mut s, &mut g, &mut dcode,
+        )
+        .unwrap();
     let imit = core
         .imitation(
             &code, &c.demo_x, &c.demo_u, &c.forced, GAMMA_IMIT, GAMMA, &mut s, &mut g, &mut dcode,
@@ -90,7 +96,7 @@ fn loss(p: &Params, c: &Case, grads: Option<&mut Params>) -> f64 {
         out.lstm.clone_from(&g.lstm);
         out.head.clone_from(&g.head);
     }
-    stl.loss as f64 + GAMMA as f64 * imit as f64
+    stl.loss as f64 + OPEN_LOOP as f64 * blind.loss as f64 + GAMMA as f64 * imit as f64
 }
 
 #[test]
@@ -122,12 +128,12 @@ fn every_parameter_gradient_matches_finite_differences() {
     assert_eq!(checked, p.num_params());
 }
 
-/// The batch loss of `tfstl train` — two environments with two STL samples each and one
+/// The batch loss of `tfstl train` — two environments with two STL samples and one open-loop sample each and one
 /// demonstration with scheduled sampling, through the paper's CNN on 4 × 64 × 64 rendered
 /// images, the chunked parallel reduction and the weights `1/B` and `γ/D` — against central
 /// differences of every trainable scalar (the BatchNorm running statistics must get none).
 mod batch {
-    use super::{ATOL, BETA, GAMMA, GAMMA_IMIT, H, RTOL};
+    use super::{ATOL, BETA, GAMMA, GAMMA_IMIT, H, OPEN_LOOP, RTOL};
     use tfstl::nn::ParamSet;
     use tfstl::rng::Rng;
     use tfstl_tools::demos;
@@ -170,12 +176,20 @@ mod batch {
         for x_cov in [3.0, 7.5] {
             envs.push(data(&Env::new(vec![x_cov])));
             jobs.push(
-                (0..2)
-                    .map(|_| Job::Stl {
+                vec![
+                    Job::Stl {
                         x0: task.sample_x0(&mut rng),
                         w: disturbance(&mut rng, std),
-                    })
-                    .collect(),
+                    },
+                    Job::Stl {
+                        x0: task.sample_x0(&mut rng),
+                        w: disturbance(&mut rng, std),
+                    },
+                    Job::OpenLoop {
+                        x0: task.sample_x0(&mut rng),
+                        w: disturbance(&mut rng, std),
+                    },
+                ],
             );
         }
         envs.push(data(&demos.demos[0].env));
@@ -204,6 +218,7 @@ mod batch {
             .collect();
         let w = Weights {
             stl: 0.25,
+            open_loop: 0.5 * OPEN_LOOP,
             imitation: GAMMA,
             beta: BETA,
             gamma_imit: GAMMA_IMIT,
@@ -212,7 +227,7 @@ mod batch {
         let (stats, _) =
             batch::gradient::<E, NH, NE>(p, &config, &envs, &c.demos.demos, &w, &mut bufs, grad)
                 .unwrap();
-        assert_eq!((stats.n_stl, stats.n_imitation), (4, 1));
+        assert_eq!((stats.n_stl, stats.n_open_loop, stats.n_imitation), (4, 2, 1));
         stats.loss
     }
 

@@ -54,6 +54,14 @@ pub enum Job {
         /// Disturbance, one per step.
         w: Vec<[f32; NU]>,
     },
+    /// `LeakyReLU(−ρ_β)` of the undisturbed rollout's plan from `x0` executed blind under
+    /// disturbance `w`.
+    OpenLoop {
+        /// Initial state.
+        x0: [f32; NX],
+        /// Disturbance, one per step.
+        w: Vec<[f32; NU]>,
+    },
     /// Imitation of demonstration `demo` with teacher forcing where `forced[k]`.
     Imitation {
         /// Index into the demonstrations.
@@ -76,6 +84,8 @@ pub struct EnvJobs<'a, I> {
 pub struct Weights {
     /// Weight of each STL job (1 / number of STL jobs).
     pub stl: f32,
+    /// Weight of each open-loop job.
+    pub open_loop: f32,
     /// Weight of each imitation job (γ / number of imitation jobs).
     pub imitation: f32,
     /// Smooth-robustness temperature.
@@ -99,6 +109,12 @@ pub struct BatchStats {
     pub rho: f64,
     /// STL jobs with exact ρ > 0.
     pub satisfied: usize,
+    /// Open-loop jobs.
+    pub n_open_loop: usize,
+    /// Sum of their `LeakyReLU(−ρ_β)`.
+    pub open_loop_loss: f64,
+    /// Open-loop jobs with exact ρ > 0.
+    pub open_loop_satisfied: usize,
     /// Imitation jobs.
     pub n_imitation: usize,
     /// Sum of imitation losses.
@@ -114,6 +130,9 @@ impl BatchStats {
         self.rho_smooth += o.rho_smooth;
         self.rho += o.rho;
         self.satisfied += o.satisfied;
+        self.n_open_loop += o.n_open_loop;
+        self.open_loop_loss += o.open_loop_loss;
+        self.open_loop_satisfied += o.open_loop_satisfied;
         self.n_imitation += o.n_imitation;
         self.imitation += o.imitation;
     }
@@ -161,6 +180,7 @@ impl<E: TrainEncoder<NE>, const NH: usize, const NE: usize> Default for Buffers<
 
 enum JobOut {
     Stl(StlSample),
+    OpenLoop(StlSample),
     Imitation(f32),
 }
 
@@ -245,6 +265,17 @@ pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
                         g,
                         &mut dcode,
                     )?),
+                    Job::OpenLoop { x0, w: dist } => JobOut::OpenLoop(core.open_loop(
+                        &envs[e].env.signals,
+                        &codes[e],
+                        x0,
+                        dist,
+                        w.beta,
+                        w.open_loop,
+                        s,
+                        g,
+                        &mut dcode,
+                    )?),
                     Job::Imitation { demo, forced } => {
                         let d = &demos[*demo];
                         JobOut::Imitation(core.imitation(
@@ -280,6 +311,12 @@ pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
                     stats.rho_smooth += o.rho_smooth as f64;
                     stats.rho += o.rho as f64;
                     stats.satisfied += usize::from(o.rho > 0.0);
+                }
+                JobOut::OpenLoop(o) => {
+                    stats.n_open_loop += 1;
+                    stats.loss += (w.open_loop * o.loss) as f64;
+                    stats.open_loop_loss += o.loss as f64;
+                    stats.open_loop_satisfied += usize::from(o.rho > 0.0);
                 }
                 JobOut::Imitation(l) => {
                     stats.n_imitation += 1;

@@ -52,6 +52,7 @@
 //! gamma_adv = { start = 0.93, end = 0.93 }
 //! p_own = { start = 0.1, end = 1.0 }   # scheduled sampling: P(feed back own prediction)
 //! p_own_adv = { start = 0.8, end = 1.0 }
+//! open_loop = 0.0              # weight of the blind-plan loss (0: off, the paper's recipe)
 //!
 //! [adapt]                      # the blob's online-adaptation defaults (TF*-n)
 //! samples = 4                  # M disturbance samples
@@ -240,6 +241,9 @@ pub struct LossSection {
     pub p_own: Schedule,
     /// The same in the rounds.
     pub p_own_adv: Schedule,
+    /// Weight of the open-loop loss (each STL sample's plan, made at t = 0, executed blind
+    /// under the same disturbance), relative to the STL loss; 0: off (the paper's recipe).
+    pub open_loop: f32,
 }
 
 impl Default for LossSection {
@@ -252,6 +256,7 @@ impl Default for LossSection {
             gamma_adv: Schedule::new(0.93, 0.93),
             p_own: Schedule::new(0.1, 1.0),
             p_own_adv: Schedule::new(0.8, 1.0),
+            open_loop: 0.0,
         }
     }
 }
@@ -471,6 +476,9 @@ impl TrainConfig {
         let l = &self.loss;
         if !nonneg(l.gamma_imit) {
             return bad("loss.gamma_imit", "must be finite and >= 0");
+        }
+        if !nonneg(l.open_loop) {
+            return bad("loss.open_loop", "must be finite and >= 0");
         }
         for (k, s) in [("loss.beta", &l.beta), ("loss.beta_adv", &l.beta_adv)] {
             s.check(k, source, |v| v > 0.0, "> 0")?;

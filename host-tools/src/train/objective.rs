@@ -8,11 +8,15 @@
 //!
 //! - STL: `LeakyReLU(−ρ_β)` (slope [`LEAKY_SLOPE`]) of the smooth robustness of a closed-loop
 //!   rollout under a sampled disturbance.
+//! - Open loop: the same loss for the plan made at t = 0 executed blind — the controls of the
+//!   undisturbed closed-loop rollout applied to the plant under a sampled disturbance; the
+//!   gradient flows through the disturbed plant into the plan's controls and from them through
+//!   the undisturbed rollout (exact: the plan is a function of the parameters).
 //! - Imitation (scheduled sampling): mean squared error of the standardised predicted states
 //!   against a demonstration, plus `γ_imit` times that of the standardised controls; step `k`
 //!   starts from the demonstration state when `forced[k]`, from the prediction otherwise.
 
-use tfstl::dynamics::Bicycle;
+use tfstl::dynamics::{Bicycle, Dynamics};
 use tfstl::encoder::{InitState, InitStateParams, InitStateTape};
 use tfstl::model::{NU, NX};
 use tfstl::nn::{DenseParams, LstmParams, LstmState};
@@ -74,6 +78,8 @@ pub struct Scratch<
     init_tape: InitStateTape<NH>,
     gx: [[f32; NX]; N],
     gu: [[f32; NU]; T],
+    /// The blind execution of an open-loop plan.
+    blind: [[f32; NX]; N],
 }
 
 impl<const NH: usize, const T: usize, const N: usize, const NS: usize, const CAP: usize>
@@ -88,6 +94,7 @@ impl<const NH: usize, const T: usize, const N: usize, const NS: usize, const CAP
             init_tape: InitStateTape::zeros(),
             gx: [[0.0; NX]; N],
             gu: [[0.0; NU]; T],
+            blind: [[0.0; NX]; N],
         })
     }
 
@@ -262,6 +269,107 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         self.finish_backward(code, x0, &d_init, s, grads, dcode);
         Ok(StlSample {
             loss,
+            rho_smooth,
+            rho,
+        })
+    }
+
+    /// The open-loop objective of one `(environment, x0, disturbance)` sample: the plan (the
+    /// commanded controls of the undisturbed rollout from `x0`) executed blind on the plant
+    /// under `w`, `LeakyReLU(−ρ_β)` of the executed trajectory; gradients scaled by `weight`,
+    /// the code adjoint added into `dcode`.
+    pub fn open_loop<const T: usize, const N: usize, const NS: usize>(
+        &self,
+        signals: &SignalSet<NS>,
+        code: &[f32; NE],
+        x0: &[f32; NX],
+        w: &[[f32; NU]],
+        beta: f32,
+        weight: f32,
+        s: &mut Scratch<NH, T, N, NS, CAP>,
+        grads: &mut CoreGrads<NH, NE>,
+        dcode: &mut [f32; NE],
+    ) -> Result<StlSample, ObjectiveError> {
+        let k = w.len();
+        if k > T {
+            return Err(RolloutError::TooManySteps.into());
+        }
+        let r = Rollout {
+            policy: self.policy,
+            dynamics: self.dynamics,
+        };
+        let init = self.start_state(code, x0, s);
+        let head = self.policy.head;
+        let zero = [[0.0; NU]; T];
+        r.forward(
+            head,
+            Start::Initial {
+                x: *x0,
+                init: &init,
+            },
+            &zero[..k],
+            None,
+            &mut s.tape,
+            Some(&mut s.gates),
+        )?;
+        // Blind execution: x_{j+1} = f(x_j, actuate(u_j, w_j)) with the plan's u_j.
+        s.blind[0] = *x0;
+        for j in 0..k {
+            let ua = self.dynamics.actuate(&s.tape.head[j].u, &w[j]);
+            s.blind[j + 1] = self.dynamics.step(&s.blind[j], &ua);
+        }
+        let pred = &s.blind[1..=k];
+        let rho = robustness(
+            self.formula,
+            signals,
+            &[*x0],
+            pred,
+            Mode::Exact,
+            &mut s.traj,
+        )?;
+        let gx = &mut s.gx[..k + 1];
+        gx.fill([0.0; NX]);
+        let rho_smooth = robustness_grad(
+            self.formula,
+            signals,
+            &[*x0],
+            pred,
+            Mode::Smooth { beta },
+            weight,
+            &mut s.traj,
+            gx,
+        )?;
+        let dl = if rho_smooth < 0.0 { -1.0 } else { -LEAKY_SLOPE };
+        // Back through the blind plant into the plan's controls.
+        for j in (0..k).rev() {
+            let u = s.tape.head[j].u;
+            let ua = self.dynamics.actuate(&u, &w[j]);
+            let (dx, dua) = self.dynamics.step_vjp(&s.blind[j], &ua, &gx[j + 1]);
+            let du = self.dynamics.actuate_vjp(&u, &w[j], &dua);
+            for i in 0..NX {
+                gx[j][i] += dx[i];
+            }
+            for i in 0..NU {
+                s.gu[j][i] = dl * du[i];
+            }
+        }
+        // The plan's own states carry no loss: only its controls do.
+        gx.fill([0.0; NX]);
+        let d_init = r.backward(
+            head,
+            &mut s.tape,
+            Some(&s.gates),
+            None,
+            gx,
+            Some(&s.gu[..k]),
+            Grads {
+                head: Some(&mut grads.head),
+                lstm: Some(&mut grads.lstm),
+            },
+        )?;
+        self.finish_backward(code, x0, &d_init, s, grads, dcode);
+        Ok(StlSample {
+            loss: dl * rho_smooth,
             rho_smooth,
             rho,
         })

@@ -82,6 +82,10 @@ pub struct EpochRecord {
     pub rho: f64,
     /// Fraction of training rollouts with exact ρ > 0.
     pub satisfied: f64,
+    /// Fraction of the open-loop jobs (the same rollouts' plans executed blind) with exact
+    /// ρ > 0; absent without the open-loop loss.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub open_loop_satisfied: Option<f64>,
     /// Wall seconds of the epoch.
     pub seconds: f64,
     /// Of which: encoder forward passes.

@@ -386,7 +386,7 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             let mut envs = Vec::with_capacity(bt.groups.len() + bt.demos.len());
             let mut n_stl = 0;
             for &g in &bt.groups {
-                let jobs: Vec<Job> = self.set.groups[g]
+                let mut jobs: Vec<Job> = self.set.groups[g]
                     .x0s
                     .iter()
                     .map(|x0| Job::Stl {
@@ -395,6 +395,20 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
                     })
                     .collect();
                 n_stl += jobs.len();
+                if l.open_loop > 0.0 {
+                    // The same initial states and disturbances, executed as blind plans.
+                    let blind: Vec<Job> = jobs
+                        .iter()
+                        .filter_map(|j| match j {
+                            Job::Stl { x0, w } => Some(Job::OpenLoop {
+                                x0: *x0,
+                                w: w.clone(),
+                            }),
+                            _ => None,
+                        })
+                        .collect();
+                    jobs.extend(blind);
+                }
                 envs.push(EnvJobs {
                     env: &self.cache[g],
                     jobs,
@@ -410,6 +424,7 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             let nd = bt.demos.len();
             let w = Weights {
                 stl: 1.0 / n_stl.max(1) as f32,
+                open_loop: l.open_loop / n_stl.max(1) as f32,
                 imitation: if nd > 0 { gamma / nd as f32 } else { 0.0 },
                 beta,
                 gamma_imit: l.gamma_imit,
@@ -452,6 +467,8 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
             rho_smooth: stats.rho_smooth / ns,
             rho: stats.rho / ns,
             satisfied: stats.satisfied as f64 / ns,
+            open_loop_satisfied: (stats.n_open_loop > 0)
+                .then(|| stats.open_loop_satisfied as f64 / stats.n_open_loop as f64),
             seconds,
             encoder_forward_s: timing.encoder_forward.as_secs_f64(),
             encoder_backward_s: timing.encoder_backward.as_secs_f64(),
