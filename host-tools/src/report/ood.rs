@@ -120,8 +120,9 @@ pub fn section(
                 rest.len()
             ),
         )?;
-        let (left, right) = body.split_horizontally(620);
-        let (top, map) = left.split_vertically(30);
+        // The legend spans the figure: five labels with their ρ do not fit above the map.
+        let (top, rest) = body.split_vertically(30);
+        let (map, right) = rest.split_horizontally(620);
         figure::legend(&top, &legend)?;
         figure::map_panel(&map, task, &panel)?;
         figure::boxplot(&right, "ρ", &groups, &paper)
