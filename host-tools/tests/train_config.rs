@@ -21,7 +21,10 @@ fn minimal_config_has_the_papers_defaults_and_round_trips() {
     assert_eq!(c.total_epochs(), 300);
     assert_eq!(c.adversarial.n_adv, 128);
     assert_eq!(c.loss.gamma_imit, 0.5);
-    assert_eq!(c.loss.open_loop, 0.0, "the paper's recipe has no open-loop loss");
+    assert_eq!(
+        c.loss.open_loop, 0.0,
+        "the paper's recipe has no open-loop loss"
+    );
     assert_eq!(c.loss.gamma.end, 1.4);
     assert_eq!((c.loss.beta.start, c.loss.beta.end), (0.1, 50.0));
     assert_eq!((c.loss.p_own.start, c.loss.p_own.end), (0.1, 1.0));

@@ -175,22 +175,20 @@ mod batch {
         let mut jobs = Vec::new();
         for x_cov in [3.0, 7.5] {
             envs.push(data(&Env::new(vec![x_cov])));
-            jobs.push(
-                vec![
-                    Job::Stl {
-                        x0: task.sample_x0(&mut rng),
-                        w: disturbance(&mut rng, std),
-                    },
-                    Job::Stl {
-                        x0: task.sample_x0(&mut rng),
-                        w: disturbance(&mut rng, std),
-                    },
-                    Job::OpenLoop {
-                        x0: task.sample_x0(&mut rng),
-                        w: disturbance(&mut rng, std),
-                    },
-                ],
-            );
+            jobs.push(vec![
+                Job::Stl {
+                    x0: task.sample_x0(&mut rng),
+                    w: disturbance(&mut rng, std),
+                },
+                Job::Stl {
+                    x0: task.sample_x0(&mut rng),
+                    w: disturbance(&mut rng, std),
+                },
+                Job::OpenLoop {
+                    x0: task.sample_x0(&mut rng),
+                    w: disturbance(&mut rng, std),
+                },
+            ]);
         }
         envs.push(data(&demos.demos[0].env));
         jobs.push(vec![Job::Imitation {
@@ -227,7 +225,10 @@ mod batch {
         let (stats, _) =
             batch::gradient::<E, NH, NE>(p, &config, &envs, &c.demos.demos, &w, &mut bufs, grad)
                 .unwrap();
-        assert_eq!((stats.n_stl, stats.n_open_loop, stats.n_imitation), (4, 2, 1));
+        assert_eq!(
+            (stats.n_stl, stats.n_open_loop, stats.n_imitation),
+            (4, 2, 1)
+        );
         stats.loss
     }
 
