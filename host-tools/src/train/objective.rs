@@ -193,6 +193,37 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         }
     }
 
+    /// Exact ρ of `x0 ⧺ pred`, and the smooth `ρ_β` with its gradient (scaled by `weight`)
+    /// written into `gx` (one per state); returns `(ρ, ρ_β, dl)` where `dl` is the slope of
+    /// the loss: `LeakyReLU(−ρ_β) = dl · ρ_β`, `dl = −1` for `ρ_β < 0`, `−slope` otherwise.
+    fn judge<const N: usize, const NS: usize>(
+        &self,
+        signals: &SignalSet<NS>,
+        x0: &[f32; NX],
+        pred: &[[f32; NX]],
+        beta: f32,
+        weight: f32,
+        traj: &mut TrajectoryBuffers<NX, N, NS, CAP>,
+        gx: &mut [[f32; NX]],
+    ) -> Result<(f32, f32, f32), ObjectiveError> {
+        let history = [*x0];
+        let rho = robustness(self.formula, signals, &history, pred, Mode::Exact, traj)?;
+        gx.fill([0.0; NX]);
+        let mode = Mode::Smooth { beta };
+        let rho_smooth = robustness_grad(
+            self.formula,
+            signals,
+            &history,
+            pred,
+            mode,
+            weight,
+            traj,
+            gx,
+        )?;
+        let dl = if rho_smooth < 0.0 { -1.0 } else { -LEAKY_SLOPE };
+        Ok((rho, rho_smooth, dl))
+    }
+
     /// The STL objective of one `(environment, x0, disturbance)` sample, scaled by `weight`
     /// into the gradients (`weight = 1 / batch` for a batch mean); adds the code adjoint into
     /// `dcode`. `w.len()` steps are rolled out.
@@ -226,30 +257,16 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
             Some(&mut s.gates),
         )?;
         let k = w.len();
-        let pred = &s.tape.states()[1..];
-        let rho = robustness(
-            self.formula,
-            signals,
-            &[*x0],
-            pred,
-            Mode::Exact,
-            &mut s.traj,
-        )?;
         let gx = &mut s.gx[..k + 1];
-        gx.fill([0.0; NX]);
-        let mode = Mode::Smooth { beta };
-        let rho_smooth = robustness_grad(
-            self.formula,
+        let (rho, rho_smooth, dl) = self.judge(
             signals,
-            &[*x0],
-            pred,
-            mode,
+            x0,
+            &s.tape.states()[1..],
+            beta,
             weight,
             &mut s.traj,
             gx,
         )?;
-        // LeakyReLU(−ρ) = dl · ρ with dl = −1 for ρ < 0 and −slope otherwise.
-        let dl = if rho_smooth < 0.0 { -1.0 } else { -LEAKY_SLOPE };
         for g in gx.iter_mut().flatten() {
             *g *= dl;
         }
@@ -318,28 +335,9 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
             let ua = self.dynamics.actuate(&s.tape.head[j].u, &w[j]);
             s.blind[j + 1] = self.dynamics.step(&s.blind[j], &ua);
         }
-        let pred = &s.blind[1..=k];
-        let rho = robustness(
-            self.formula,
-            signals,
-            &[*x0],
-            pred,
-            Mode::Exact,
-            &mut s.traj,
-        )?;
         let gx = &mut s.gx[..k + 1];
-        gx.fill([0.0; NX]);
-        let rho_smooth = robustness_grad(
-            self.formula,
-            signals,
-            &[*x0],
-            pred,
-            Mode::Smooth { beta },
-            weight,
-            &mut s.traj,
-            gx,
-        )?;
-        let dl = if rho_smooth < 0.0 { -1.0 } else { -LEAKY_SLOPE };
+        let (rho, rho_smooth, dl) =
+            self.judge(signals, x0, &s.blind[1..=k], beta, weight, &mut s.traj, gx)?;
         // Back through the blind plant into the plan's controls.
         for j in (0..k).rev() {
             let u = s.tape.head[j].u;
