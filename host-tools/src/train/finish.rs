@@ -96,7 +96,7 @@ pub fn outputs<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
         writeln!(out, "{line}").map_err(|e| io_err(Path::new("stdout"), e))
     };
     let cfg = &s.cfg;
-    let note = format!(
+    let mut note = format!(
         "{} encoder, NH {NH}, NE {NE}; {} initial samples ({} envs), {} + {} x {} epochs, {} demos",
         match cfg.model.encoder {
             EncoderKind::Mlp => "MLP",
@@ -109,6 +109,9 @@ pub fn outputs<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
         cfg.schedule.round_epochs,
         s.demos.demos.len()
     );
+    if cfg.loss.open_loop > 0.0 {
+        note.push_str(&format!("; open-loop loss x {}", cfg.loss.open_loop));
+    }
     let producer = format!("tfstl-tools {} train", env!("CARGO_PKG_VERSION"));
     let source = format!("{}.toml", s.name);
     let prov = Provenance {
