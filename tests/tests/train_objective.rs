@@ -6,7 +6,7 @@ use tfstl::dynamics::Dynamics;
 use tfstl::encoder::MlpEncoderTape;
 use tfstl::nn::ParamSet;
 use tfstl_tests::tiny::{self, CAP, NE, NS, Params};
-use tfstl_tools::train::objective::{Core, CoreGrads, Scratch};
+use tfstl_tools::train::objective::{Core, CoreGrads, Execution, Scratch};
 
 const T: usize = 55;
 const N: usize = 56;
@@ -74,12 +74,30 @@ fn loss(p: &Params, c: &Case, grads: Option<&mut Params>) -> f64 {
     let mut dcode = [0.0; NE];
     let stl = core
         .stl(
-            &signals, &code, &c.x0, &c.w, BETA, 1.0, &mut s, &mut g, &mut dcode,
+            &signals,
+            &code,
+            &c.x0,
+            &c.w,
+            Execution::ClosedLoop,
+            BETA,
+            1.0,
+            &mut s,
+            &mut g,
+            &mut dcode,
         )
         .unwrap();
     let blind = core
-        .open_loop(
-            &signals, &code, &c.x0, &c.w, BETA, OPEN_LOOP, &mut s, &mut g, &mut dcode,
+        .stl(
+            &signals,
+            &code,
+            &c.x0,
+            &c.w,
+            Execution::Blind,
+            BETA,
+            OPEN_LOOP,
+            &mut s,
+            &mut g,
+            &mut dcode,
         )
         .unwrap();
     let imit = core
@@ -133,7 +151,7 @@ fn every_parameter_gradient_matches_finite_differences() {
 /// images, the chunked parallel reduction and the weights `1/B` and `γ/D` — against central
 /// differences of every trainable scalar (the BatchNorm running statistics must get none).
 mod batch {
-    use super::{ATOL, BETA, GAMMA, GAMMA_IMIT, H, OPEN_LOOP, RTOL};
+    use super::{ATOL, BETA, Execution, GAMMA, GAMMA_IMIT, H, OPEN_LOOP, RTOL};
     use tfstl::nn::ParamSet;
     use tfstl::rng::Rng;
     use tfstl_tools::demos;
@@ -175,20 +193,20 @@ mod batch {
         let mut jobs = Vec::new();
         for x_cov in [3.0, 7.5] {
             envs.push(data(&Env::new(vec![x_cov])));
-            jobs.push(vec![
-                Job::Stl {
+            jobs.push(
+                [
+                    Execution::ClosedLoop,
+                    Execution::ClosedLoop,
+                    Execution::Blind,
+                ]
+                .into_iter()
+                .map(|exec| Job::Stl {
                     x0: task.sample_x0(&mut rng),
                     w: disturbance(&mut rng, std),
-                },
-                Job::Stl {
-                    x0: task.sample_x0(&mut rng),
-                    w: disturbance(&mut rng, std),
-                },
-                Job::OpenLoop {
-                    x0: task.sample_x0(&mut rng),
-                    w: disturbance(&mut rng, std),
-                },
-            ]);
+                    exec,
+                })
+                .collect(),
+            );
         }
         envs.push(data(&demos.demos[0].env));
         jobs.push(vec![Job::Imitation {

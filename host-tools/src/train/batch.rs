@@ -15,7 +15,7 @@
 
 use super::TrainError;
 use super::arch::TrainEncoder;
-use super::objective::{Core, CoreGrads, ObjectiveError, Scratch, StlSample};
+use super::objective::{Core, CoreGrads, Execution, ObjectiveError, Scratch, StlSample};
 use crate::demos::Demo;
 use crate::task::{TASK_CAP, TASK_NS, TASK_NT};
 use rayon::prelude::*;
@@ -47,20 +47,15 @@ pub struct EnvData<I> {
 /// One unit of loss.
 #[derive(Clone, Debug)]
 pub enum Job {
-    /// `LeakyReLU(−ρ_β)` of a closed-loop rollout from `x0` under disturbance `w`.
+    /// `LeakyReLU(−ρ_β)` of a rollout from `x0` under disturbance `w`, closed loop or the
+    /// undisturbed rollout's plan executed blind.
     Stl {
         /// Initial state.
         x0: [f32; NX],
         /// Disturbance, one per step.
         w: Vec<[f32; NU]>,
-    },
-    /// `LeakyReLU(−ρ_β)` of the undisturbed rollout's plan from `x0` executed blind under
-    /// disturbance `w`.
-    OpenLoop {
-        /// Initial state.
-        x0: [f32; NX],
-        /// Disturbance, one per step.
-        w: Vec<[f32; NU]>,
+        /// Closed loop or blind.
+        exec: Execution,
     },
     /// Imitation of demonstration `demo` with teacher forcing where `forced[k]`.
     Imitation {
@@ -179,8 +174,7 @@ impl<E: TrainEncoder<NE>, const NH: usize, const NE: usize> Default for Buffers<
 }
 
 enum JobOut {
-    Stl(StlSample),
-    OpenLoop(StlSample),
+    Stl(StlSample, Execution),
     Imitation(f32),
 }
 
@@ -254,28 +248,29 @@ pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
             let mut jobs = Vec::with_capacity(hi - lo);
             for job in &envs[e].jobs[lo..hi] {
                 jobs.push(match job {
-                    Job::Stl { x0, w: dist } => JobOut::Stl(core.stl(
-                        &envs[e].env.signals,
-                        &codes[e],
-                        x0,
-                        dist,
-                        w.beta,
-                        w.stl,
-                        s,
-                        g,
-                        &mut dcode,
-                    )?),
-                    Job::OpenLoop { x0, w: dist } => JobOut::OpenLoop(core.open_loop(
-                        &envs[e].env.signals,
-                        &codes[e],
-                        x0,
-                        dist,
-                        w.beta,
-                        w.open_loop,
-                        s,
-                        g,
-                        &mut dcode,
-                    )?),
+                    &Job::Stl {
+                        ref x0,
+                        w: ref dist,
+                        exec,
+                    } => {
+                        let weight = match exec {
+                            Execution::ClosedLoop => w.stl,
+                            Execution::Blind => w.open_loop,
+                        };
+                        let o = core.stl(
+                            &envs[e].env.signals,
+                            &codes[e],
+                            x0,
+                            dist,
+                            exec,
+                            w.beta,
+                            weight,
+                            s,
+                            g,
+                            &mut dcode,
+                        )?;
+                        JobOut::Stl(o, exec)
+                    }
                     Job::Imitation { demo, forced } => {
                         let d = &demos[*demo];
                         JobOut::Imitation(core.imitation(
@@ -304,7 +299,7 @@ pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
         }
         for j in out.jobs {
             match j {
-                JobOut::Stl(o) => {
+                JobOut::Stl(o, Execution::ClosedLoop) => {
                     stats.n_stl += 1;
                     stats.loss += (w.stl * o.loss) as f64;
                     stats.stl_loss += o.loss as f64;
@@ -312,7 +307,7 @@ pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
                     stats.rho += o.rho as f64;
                     stats.satisfied += usize::from(o.rho > 0.0);
                 }
-                JobOut::OpenLoop(o) => {
+                JobOut::Stl(o, Execution::Blind) => {
                     stats.n_open_loop += 1;
                     stats.loss += (w.open_loop * o.loss) as f64;
                     stats.open_loop_loss += o.loss as f64;

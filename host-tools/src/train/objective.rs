@@ -1,15 +1,16 @@
 //! The per-sample training objectives of Algorithm 1 and their exact gradients, built on the
 //! runtime's own forward and reverse code (so what is trained is what is flashed).
 //!
-//! Both objectives start from an environment code (the encoder runs once per environment and
+//! The objectives start from an environment code (the encoder runs once per environment and
 //! batch, outside these functions): `[code, std x0] → init nets → (h0, c0) → rollout`. They
 //! accumulate gradients for the init nets, the LSTM and the head into [`CoreGrads`] and return
 //! the adjoint of the code for the encoder's backward pass.
 //!
 //! - STL: `LeakyReLU(−ρ_β)` (slope [`LEAKY_SLOPE`]) of the smooth robustness of a closed-loop
 //!   rollout under a sampled disturbance.
-//! - Open loop: the same loss for the plan made at t = 0 executed blind — the controls of the
-//!   undisturbed closed-loop rollout applied to the plant under a sampled disturbance; the
+//! - STL, open loop ([`Execution::Blind`]): the same loss for the plan made at t = 0 executed
+//!   blind — the controls of the undisturbed rollout applied to the plant under the sample's
+//!   disturbance; the
 //!   gradient flows through the disturbed plant into the plan's controls and from them through
 //!   the undisturbed rollout (exact: the plan is a function of the parameters).
 //! - Imitation (scheduled sampling): mean squared error of the standardised predicted states
@@ -141,6 +142,16 @@ impl From<RobustnessError> for ObjectiveError {
     }
 }
 
+/// How an STL sample's controls reach the plant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Execution {
+    /// Closed loop: the rollout under the disturbance itself.
+    ClosedLoop,
+    /// Open loop: the plan — the commanded controls of the undisturbed rollout — applied
+    /// blind to the plant under the disturbance.
+    Blind,
+}
+
 /// What one STL sample gave.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StlSample {
@@ -224,83 +235,16 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         Ok((rho, rho_smooth, dl))
     }
 
-    /// The STL objective of one `(environment, x0, disturbance)` sample, scaled by `weight`
-    /// into the gradients (`weight = 1 / batch` for a batch mean); adds the code adjoint into
-    /// `dcode`. `w.len()` steps are rolled out.
+    /// The STL objective of one `(environment, x0, disturbance)` sample, executed as `exec`
+    /// says, scaled by `weight` into the gradients (`weight = 1 / batch` for a batch mean);
+    /// adds the code adjoint into `dcode`. `w.len()` steps are rolled out.
     pub fn stl<const T: usize, const N: usize, const NS: usize>(
         &self,
         signals: &SignalSet<NS>,
         code: &[f32; NE],
         x0: &[f32; NX],
         w: &[[f32; NU]],
-        beta: f32,
-        weight: f32,
-        s: &mut Scratch<NH, T, N, NS, CAP>,
-        grads: &mut CoreGrads<NH, NE>,
-        dcode: &mut [f32; NE],
-    ) -> Result<StlSample, ObjectiveError> {
-        let r = Rollout {
-            policy: self.policy,
-            dynamics: self.dynamics,
-        };
-        let init = self.start_state(code, x0, s);
-        let head = self.policy.head;
-        r.forward(
-            head,
-            Start::Initial {
-                x: *x0,
-                init: &init,
-            },
-            w,
-            None,
-            &mut s.tape,
-            Some(&mut s.gates),
-        )?;
-        let k = w.len();
-        let gx = &mut s.gx[..k + 1];
-        let (rho, rho_smooth, dl) = self.judge(
-            signals,
-            x0,
-            &s.tape.states()[1..],
-            beta,
-            weight,
-            &mut s.traj,
-            gx,
-        )?;
-        for g in gx.iter_mut().flatten() {
-            *g *= dl;
-        }
-        let loss = dl * rho_smooth;
-        let d_init = r.backward(
-            head,
-            &mut s.tape,
-            Some(&s.gates),
-            None,
-            gx,
-            None,
-            Grads {
-                head: Some(&mut grads.head),
-                lstm: Some(&mut grads.lstm),
-            },
-        )?;
-        self.finish_backward(code, x0, &d_init, s, grads, dcode);
-        Ok(StlSample {
-            loss,
-            rho_smooth,
-            rho,
-        })
-    }
-
-    /// The open-loop objective of one `(environment, x0, disturbance)` sample: the plan (the
-    /// commanded controls of the undisturbed rollout from `x0`) executed blind on the plant
-    /// under `w`, `LeakyReLU(−ρ_β)` of the executed trajectory; gradients scaled by `weight`,
-    /// the code adjoint added into `dcode`.
-    pub fn open_loop<const T: usize, const N: usize, const NS: usize>(
-        &self,
-        signals: &SignalSet<NS>,
-        code: &[f32; NE],
-        x0: &[f32; NX],
-        w: &[[f32; NU]],
+        exec: Execution,
         beta: f32,
         weight: f32,
         s: &mut Scratch<NH, T, N, NS, CAP>,
@@ -311,6 +255,7 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         if k > T {
             return Err(RolloutError::TooManySteps.into());
         }
+        let blind = exec == Execution::Blind;
         let r = Rollout {
             policy: self.policy,
             dynamics: self.dynamics,
@@ -324,42 +269,56 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
                 x: *x0,
                 init: &init,
             },
-            &zero[..k],
+            if blind { &zero[..k] } else { w },
             None,
             &mut s.tape,
             Some(&mut s.gates),
         )?;
-        // Blind execution: x_{j+1} = f(x_j, actuate(u_j, w_j)) with the plan's u_j.
-        s.blind[0] = *x0;
-        for j in 0..k {
-            let ua = self.dynamics.actuate(&s.tape.head[j].u, &w[j]);
-            s.blind[j + 1] = self.dynamics.step(&s.blind[j], &ua);
+        if blind {
+            // x_{j+1} = f(x_j, actuate(u_j, w_j)) with the plan's u_j.
+            s.blind[0] = *x0;
+            for j in 0..k {
+                let ua = self.dynamics.actuate(&s.tape.head[j].u, &w[j]);
+                s.blind[j + 1] = self.dynamics.step(&s.blind[j], &ua);
+            }
         }
+        let pred = if blind {
+            &s.blind[1..=k]
+        } else {
+            &s.tape.states()[1..]
+        };
         let gx = &mut s.gx[..k + 1];
-        let (rho, rho_smooth, dl) =
-            self.judge(signals, x0, &s.blind[1..=k], beta, weight, &mut s.traj, gx)?;
-        // Back through the blind plant into the plan's controls.
-        for j in (0..k).rev() {
-            let u = s.tape.head[j].u;
-            let ua = self.dynamics.actuate(&u, &w[j]);
-            let (dx, dua) = self.dynamics.step_vjp(&s.blind[j], &ua, &gx[j + 1]);
-            let du = self.dynamics.actuate_vjp(&u, &w[j], &dua);
-            for i in 0..NX {
-                gx[j][i] += dx[i];
+        let (rho, rho_smooth, dl) = self.judge(signals, x0, pred, beta, weight, &mut s.traj, gx)?;
+        let gu = if blind {
+            // Back through the blind plant into the plan's controls; the plan's own states
+            // carry no loss.
+            for j in (0..k).rev() {
+                let u = s.tape.head[j].u;
+                let ua = self.dynamics.actuate(&u, &w[j]);
+                let (dx, dua) = self.dynamics.step_vjp(&s.blind[j], &ua, &gx[j + 1]);
+                let du = self.dynamics.actuate_vjp(&u, &w[j], &dua);
+                for i in 0..NX {
+                    gx[j][i] += dx[i];
+                }
+                for i in 0..NU {
+                    s.gu[j][i] = dl * du[i];
+                }
             }
-            for i in 0..NU {
-                s.gu[j][i] = dl * du[i];
+            gx.fill([0.0; NX]);
+            Some(&s.gu[..k])
+        } else {
+            for g in gx.iter_mut().flatten() {
+                *g *= dl;
             }
-        }
-        // The plan's own states carry no loss: only its controls do.
-        gx.fill([0.0; NX]);
+            None
+        };
         let d_init = r.backward(
             head,
             &mut s.tape,
             Some(&s.gates),
             None,
             gx,
-            Some(&s.gu[..k]),
+            gu,
             Grads {
                 head: Some(&mut grads.head),
                 lstm: Some(&mut grads.lstm),

@@ -7,6 +7,7 @@ use super::batch::{self, Buffers, EnvData, EnvJobs, Job, T, Weights};
 use super::checkpoint::{self, Meta, State};
 use super::data::{TrainSet, derive, epoch_batches, stream};
 use super::init::pytorch_default;
+use super::objective::Execution;
 use super::report::{EpochRecord, Quantiles, Report, RoundRecord};
 use super::run::Setup;
 use super::{TrainError, TrainOptions};
@@ -392,6 +393,7 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
                     .map(|x0| Job::Stl {
                         x0: *x0,
                         w: disturbance(&mut rng, std),
+                        exec: Execution::ClosedLoop,
                     })
                     .collect();
                 n_stl += jobs.len();
@@ -400,9 +402,10 @@ impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, N
                     let blind: Vec<Job> = jobs
                         .iter()
                         .filter_map(|j| match j {
-                            Job::Stl { x0, w } => Some(Job::OpenLoop {
+                            Job::Stl { x0, w, .. } => Some(Job::Stl {
                                 x0: *x0,
                                 w: w.clone(),
+                                exec: Execution::Blind,
                             }),
                             _ => None,
                         })
