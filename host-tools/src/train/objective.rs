@@ -10,9 +10,9 @@
 //!   rollout under a sampled disturbance.
 //! - STL, open loop ([`Execution::Blind`]): the same loss for the plan made at t = 0 executed
 //!   blind — the controls of the undisturbed rollout applied to the plant under the sample's
-//!   disturbance; the
-//!   gradient flows through the disturbed plant into the plan's controls and from them through
-//!   the undisturbed rollout (exact: the plan is a function of the parameters).
+//!   disturbance; the gradient flows through the disturbed plant into the plan's controls and
+//!   from them through the undisturbed rollout (exact: the plan is a function of the
+//!   parameters).
 //! - Imitation (scheduled sampling): mean squared error of the standardised predicted states
 //!   against a demonstration, plus `γ_imit` times that of the standardised controls; step `k`
 //!   starts from the demonstration state when `forced[k]`, from the prediction otherwise.
