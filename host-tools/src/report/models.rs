@@ -189,6 +189,8 @@ fn adjust(mut cfg: TrainConfig, spec: &AblationSpec) -> TrainConfig {
         end: l.gamma_adv.end * k,
         ..l.gamma_adv
     };
+    // The ablations study the paper's recipe: no open-loop loss, whatever the base uses.
+    l.open_loop = 0.0;
     cfg.schedule.rounds = spec.rounds;
     cfg.created = "tfstl report".into();
     cfg
@@ -316,5 +318,10 @@ mod tests {
         assert!(dir.is_absolute(), "{}", dir.display());
         assert!(dir.join("index.json").exists(), "{}", dir.display());
         assert_eq!((cfg.loss.gamma.end, cfg.schedule.rounds), (0.7, 2));
+        assert!(
+            TrainConfig::from_path(&base).unwrap().loss.open_loop > 0.0,
+            "the shipped recipe has the open-loop loss"
+        );
+        assert_eq!(cfg.loss.open_loop, 0.0, "the ablations train without it");
     }
 }
