@@ -22,10 +22,15 @@ ROWS = [
     ("rollout + backward (recompute tape)", "rollout_grad_recompute", "rollout_grad", True),
     ("rollout + backward (full tape)", "rollout_grad_full", "rollout_grad", True),
     ("TF*-3 step, worst case (3 steps)", "tfstar3_step", "tfstar3_step", True),
+    ("TF*-3 step, worst case, a tape per sample", "tfstar3_step_tapes", "tfstar3_step", True),
     ("TF step", "tf_step", "tf_step", False),
 ]
 # Goals at NH = 128: (criterion group, id) -> largest median in seconds.
-GOALS = {("rollout_rho", "nh128_m1"): 0.3e-3, ("tfstar3_step", "nh128_m4"): 5e-3}
+GOALS = {
+    ("rollout_rho", "nh128_m1"): 0.3e-3,
+    ("tfstar3_step", "nh128_m4"): 5e-3,
+    ("tfstar3_step_tapes", "nh128_m4"): 5e-3,
+}
 SPEEDUP_GOAL = 20.0
 
 

@@ -143,12 +143,14 @@ pub fn run_episode<
     const M: usize,
     const S: usize,
     const L: usize,
+    const MT: usize,
+    const G: usize,
 >(
     model: &Model<'_, E, NH, NE, CAP, NS, NT>,
     ep: &Episode,
     input: &E::Input,
     scratch: &mut E::Scratch,
-    st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
+    st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
     probe: &mut P,
 ) -> Result<EpisodeResult, EpisodeError> {
     let k = ep.steps as usize;

@@ -47,7 +47,12 @@ const STD: [f32; NX] = [3.0, 6.0, 0.8, 1.5];
 const SEED: u64 = 0x7F57_1000;
 
 type Buf<const NH: usize> = AdaptBuffers<NX, NU, NH, T, N, NS, CAP>;
+/// A tape per sample: estimates roll four samples out in lock step.
+type BufTapes<const NH: usize> = AdaptBuffers<NX, NU, NH, T, N, NS, CAP, 0, N, MCAP, 0>;
 type State<const NH: usize> = ControllerState<NX, NU, NH, T, N, MCAP, NS, CAP>;
+/// A tape and a gate tape per sample: no forward pass for a gradient, no recomputed gates.
+type StateTapes<const NH: usize> =
+    ControllerState<NX, NU, NH, T, N, MCAP, NS, CAP, 0, N, MCAP, MCAP>;
 
 /// SplitMix64; `sym` as in `benches/nn.rs`, `unit` the top 53 bits as an f64 in [0, 1).
 struct SplitMix(u64);
@@ -248,6 +253,13 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
         for m in MS {
             let est = self.estimate(m);
             let rho = est.value(self.s.head.view(), &mut buf).expect("estimate");
+            let mut tapes = Box::new(BufTapes::<NH>::new());
+            let rho_tapes = est.value(self.s.head.view(), &mut tapes).expect("estimate");
+            assert_eq!(
+                rho.to_bits(),
+                rho_tapes.to_bits(),
+                "lock step changes no bit"
+            );
             let mut grad = DenseParams::zeros();
             let rho_g = est
                 .value_and_grad(self.s.head.view(), &mut buf, None, &mut grad)
@@ -261,11 +273,18 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
             let ctl = self.controller(Strategy::TfStar(3), m);
             let mut st = Box::new(State::<NH>::new());
             ctl.reset(&mut st, &self.s.init, self.signals, 1);
-            let (_, report) = ctl.step(&mut st, &X0).expect("TF*-3 step");
+            let (u, report) = ctl.step(&mut st, &X0).expect("TF*-3 step");
             let a = report.adapt.expect("TF* adapts");
             assert!(
                 a.steps == 3 && !a.reverted && a.rho_after < 0.0,
                 "the TF*-3 bench must be a worst case: {a:?}"
+            );
+            let mut st = Box::new(StateTapes::<NH>::new());
+            ctl.reset(&mut st, &self.s.init, self.signals, 1);
+            let (u_tapes, report_tapes) = ctl.step(&mut st, &X0).expect("TF*-3 step");
+            assert!(
+                report_tapes == report && u_tapes.map(f32::to_bits) == u.map(f32::to_bits),
+                "a tape per sample changes no bit: {report_tapes:?} against {report:?}"
             );
             eprintln!(
                 "tfstl-check nh={NH} m={m} rho={rho:.6} grad_norm={norm:.6e} \
@@ -281,7 +300,7 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
     }
 
     fn rollout_rho(&self, g: &mut BenchmarkGroup<'_, WallTime>) {
-        let mut buf = Box::new(Buf::<NH>::new());
+        let mut buf = Box::new(BufTapes::<NH>::new());
         for m in MS {
             let est = self.estimate(m);
             g.bench_function(format!("nh{NH}_m{m}"), |b| {
@@ -309,18 +328,22 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
         }
     }
 
-    /// One TF*-3 step at t = 0 per iteration; the episode reset before it is not timed.
-    fn tfstar3_step(&self, g: &mut BenchmarkGroup<'_, WallTime>) {
-        let mut st = Box::new(State::<NH>::new());
+    /// One TF*-3 step at t = 0 per iteration in `st`; the episode reset before it is not
+    /// timed.
+    fn tfstar3_step<const MT: usize, const G: usize>(
+        &self,
+        g: &mut BenchmarkGroup<'_, WallTime>,
+        st: &mut ControllerState<NX, NU, NH, T, N, MCAP, NS, CAP, 0, N, MT, G>,
+    ) {
         for m in MS {
             let ctl = self.controller(Strategy::TfStar(3), m);
             g.bench_function(format!("nh{NH}_m{m}"), |b| {
                 b.iter_custom(|iters| {
                     let mut total = Duration::ZERO;
                     for _ in 0..iters {
-                        ctl.reset(&mut st, &self.s.init, self.signals, 1);
+                        ctl.reset(st, &self.s.init, self.signals, 1);
                         let t0 = Instant::now();
-                        let out = ctl.step(&mut st, black_box(&X0));
+                        let out = ctl.step(st, black_box(&X0));
                         total += t0.elapsed();
                         black_box(out).expect("TF*-3 step");
                     }
@@ -387,8 +410,13 @@ fn benches(c: &mut Criterion) {
     }
     let mut g = c.benchmark_group("tfstar3_step");
     g.sample_size(50);
-    c32.tfstar3_step(&mut g);
-    c128.tfstar3_step(&mut g);
+    c32.tfstar3_step(&mut g, &mut Box::new(State::<32>::new()));
+    c128.tfstar3_step(&mut g, &mut Box::new(State::<128>::new()));
+    g.finish();
+    let mut g = c.benchmark_group("tfstar3_step_tapes");
+    g.sample_size(50);
+    c32.tfstar3_step(&mut g, &mut Box::new(StateTapes::<32>::new()));
+    c128.tfstar3_step(&mut g, &mut Box::new(StateTapes::<128>::new()));
     g.finish();
     let mut g = c.benchmark_group("tf_step");
     c32.tf_step(&mut g);

@@ -137,7 +137,13 @@ impl<const NH: usize, const NU: usize> Default for HeadState<NH, NU> {
     }
 }
 
-/// Rollout tape and trajectory buffers shared by every sample of an estimate.
+/// Rollout tapes and trajectory buffers shared by the samples of an estimate.
+///
+/// `MT` tapes (default 1) hold the last `MT` samples' rollouts from one estimate to the
+/// gradient that follows it, so with `MT ≥ M` an adaptation step runs no forward pass for its
+/// gradient (one tape, the firmware's choice, re-runs `M − 1` of them). `G` is 0 (recompute
+/// mode: the backward pass recomputes the LSTM gates) or `MT`: a [`GateTape`] beside each tape
+/// (full mode, `16 · NH · T` bytes each). Every choice gives the same bits.
 pub struct AdaptBuffers<
     const NX: usize,
     const NU: usize,
@@ -148,10 +154,12 @@ pub struct AdaptBuffers<
     const CAP: usize,
     const S: usize = 0,
     const L: usize = N,
+    const MT: usize = 1,
+    const G: usize = 0,
 > {
-    /// Rollout tape (recompute mode; with `S` checkpoints of segments of `L` LSTM states, see
-    /// [`Tape`]).
-    pub tape: Tape<NX, NU, NH, T, N, S, L>,
+    /// Rollout tapes (with `S` checkpoints of segments of `L` LSTM states, see [`Tape`]).
+    pub tapes: [Tape<NX, NU, NH, T, N, S, L>; MT],
+    gates: [GateTape<NH, T>; G],
     gx: [[f32; NX]; N],
     /// Trajectory → robustness buffers.
     pub traj: TrajectoryBuffers<NX, N, NS, CAP>,
@@ -167,15 +175,29 @@ impl<
     const CAP: usize,
     const S: usize,
     const L: usize,
-> AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>
+    const MT: usize,
+    const G: usize,
+> AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>
 {
+    const SHAPE_OK: () = assert!(
+        MT > 0 && (G == 0 || G == MT),
+        "AdaptBuffers: need MT > 0 tapes and G = 0 or G = MT gate tapes"
+    );
+
     /// Zeroed buffers (usable in a `static`).
     pub const fn new() -> Self {
+        let () = Self::SHAPE_OK;
         AdaptBuffers {
-            tape: Tape::new(),
+            tapes: [const { Tape::new() }; MT],
+            gates: [const { GateTape::new() }; G],
             gx: [[0.0; NX]; N],
             traj: TrajectoryBuffers::new(),
         }
+    }
+
+    /// The first tape (an open-loop plan, or any single rollout).
+    pub fn tape(&mut self) -> &mut Tape<NX, NU, NH, T, N, S, L> {
+        &mut self.tapes[0]
     }
 }
 
@@ -189,7 +211,9 @@ impl<
     const CAP: usize,
     const S: usize,
     const L: usize,
-> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>
+    const MT: usize,
+    const G: usize,
+> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>
 {
     fn default() -> Self {
         Self::new()
@@ -247,82 +271,160 @@ impl<
         Ok(())
     }
 
-    /// E\[ρ\] with head `head`.
-    pub fn value<const N: usize, const S: usize, const L: usize>(
+    /// E\[ρ\] with head `head`. Sample `i` is rolled out on tape `i % MT`, so the last
+    /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥ 4`, four
+    /// samples at a time in lock step ([`Rollout::forward_many`], the same bits).
+    pub fn value<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
     ) -> Result<f32, AdaptError> {
+        const LOCK_STEP: usize = 2;
         self.check()?;
+        let k = self.steps;
         let mut sum = 0.0f32;
-        for w in self.w {
-            self.rollout.forward(
-                head,
-                self.start,
-                &w[..self.steps],
-                None,
-                &mut buf.tape,
-                None,
-            )?;
-            sum += robustness(
-                self.formula,
-                self.signals,
-                self.history,
-                &buf.tape.states()[1..],
-                self.mode,
-                &mut buf.traj,
-            )?;
+        let mut i = 0;
+        while i < self.w.len() {
+            let slot = i % MT;
+            let group = if MT >= LOCK_STEP && slot + LOCK_STEP <= MT {
+                self.w.get(i..i + LOCK_STEP)
+            } else {
+                None
+            };
+            let n = match group {
+                Some(ws) => {
+                    let (Some(tapes), Some(ws)) = (
+                        buf.tapes.get_mut(slot..slot + LOCK_STEP),
+                        ws.first_chunk::<LOCK_STEP>(),
+                    ) else {
+                        return Err(RolloutError::LengthMismatch.into());
+                    };
+                    let Some(tapes) = tapes.first_chunk_mut::<LOCK_STEP>() else {
+                        return Err(RolloutError::LengthMismatch.into());
+                    };
+                    let gates = buf
+                        .gates
+                        .get_mut(slot..slot + LOCK_STEP)
+                        .and_then(|g| g.first_chunk_mut::<LOCK_STEP>())
+                        .map(|g| g.each_mut());
+                    self.rollout.forward_many(
+                        head,
+                        self.start,
+                        ws.each_ref().map(|w| &w[..k]),
+                        tapes.each_mut(),
+                        gates,
+                    )?;
+                    LOCK_STEP
+                }
+                None => {
+                    self.rollout.forward(
+                        head,
+                        self.start,
+                        &self.w[i][..k],
+                        None,
+                        &mut buf.tapes[slot],
+                        buf.gates.get_mut(slot),
+                    )?;
+                    1
+                }
+            };
+            for j in slot..slot + n {
+                sum += robustness(
+                    self.formula,
+                    self.signals,
+                    self.history,
+                    &buf.tapes[j].states()[1..],
+                    self.mode,
+                    &mut buf.traj,
+                )?;
+            }
+            i += n;
         }
         Ok(sum / self.w.len() as f32)
     }
 
     /// E\[ρ\] with head `head`, and ∂E\[ρ\]/∂head accumulated into `grad`. With `gates` the
-    /// full tape mode is used, otherwise gates are recomputed; both give the same bits.
-    pub fn value_and_grad<const N: usize, const S: usize, const L: usize>(
+    /// full tape mode is used (as it is with buffers that have gate tapes), otherwise gates are
+    /// recomputed; both give the same bits.
+    pub fn value_and_grad<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
         gates: Option<&mut GateTape<NH, T>>,
         grad: &mut DenseParams<NH, NU>,
     ) -> Result<f32, AdaptError> {
         self.value_and_grad_from(head, buf, gates, grad, false)
     }
 
-    /// [`Estimate::value_and_grad`]; with `tape_has_last` the tape already holds the last
-    /// sample's rollout at this head (as [`Estimate::value`] leaves it), so its forward pass
-    /// is skipped. Samples are processed last first, then in order; the value is summed in
-    /// sample order, so it equals [`Estimate::value`] bit for bit either way.
-    fn value_and_grad_from<const N: usize, const S: usize, const L: usize>(
+    /// [`Estimate::value_and_grad`]; with `held` the tapes hold the last `min(M, MT)`
+    /// samples' rollouts at this head (as [`Estimate::value`] leaves them) and their forward
+    /// passes are skipped. Samples are processed last first, then in order, whatever the
+    /// tapes hold, so the gradient's bits do not depend on `MT`; the value is summed in sample
+    /// order, so it equals [`Estimate::value`] bit for bit.
+    fn value_and_grad_from<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
         mut gates: Option<&mut GateTape<NH, T>>,
         grad: &mut DenseParams<NH, NU>,
-        tape_has_last: bool,
+        held: bool,
     ) -> Result<f32, AdaptError> {
         self.check()?;
-        let scale = 1.0 / self.w.len() as f32;
-        let last = self.w.len() - 1;
+        let m = self.w.len();
+        let scale = 1.0 / m as f32;
+        let last = m - 1;
+        // Samples `first_held..m` are on tapes `i % MT`; the others reuse the last one's tape
+        // once its backward pass is done.
+        let first_held = if held && gates.is_none() {
+            m - m.min(MT)
+        } else {
+            m
+        };
+        let free = last % MT;
         let k = self.steps;
         let (mut sum, mut rho_last) = (0.0f32, 0.0f32);
         for i in core::iter::once(last).chain(0..last) {
-            if !(i == last && tape_has_last && gates.is_none()) {
+            let slot = if i >= first_held { i % MT } else { free };
+            let gt = match gates.as_deref_mut() {
+                Some(g) => Some(g),
+                None => buf.gates.get_mut(slot),
+            };
+            if i < first_held {
                 self.rollout.forward(
                     head,
                     self.start,
                     &self.w[i][..k],
                     None,
-                    &mut buf.tape,
-                    gates.as_deref_mut(),
+                    &mut buf.tapes[slot],
+                    gt,
                 )?;
             }
+            let tape = &mut buf.tapes[slot];
             let gx = &mut buf.gx[..k + 1];
             gx.fill([0.0; NX]);
             let rho = robustness_grad(
                 self.formula,
                 self.signals,
                 self.history,
-                &buf.tape.states()[1..],
+                &tape.states()[1..],
                 self.mode,
                 scale,
                 &mut buf.traj,
@@ -333,10 +435,14 @@ impl<
             } else {
                 sum += rho;
             }
+            let gt = match gates.as_deref() {
+                Some(g) => Some(g),
+                None => buf.gates.get(slot),
+            };
             self.rollout.backward(
                 head,
-                &mut buf.tape,
-                gates.as_deref(),
+                tape,
+                gt,
                 None,
                 gx,
                 None,
@@ -346,7 +452,7 @@ impl<
                 },
             )?;
         }
-        Ok((sum + rho_last) / self.w.len() as f32)
+        Ok((sum + rho_last) / m as f32)
     }
 }
 
@@ -362,11 +468,13 @@ pub fn adapt<
     const CAP: usize,
     const S: usize,
     const L: usize,
+    const MT: usize,
+    const G: usize,
 >(
     cfg: &AdaptConfig,
     est: &Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>,
     state: &mut HeadState<NH, NU>,
-    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
+    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
 ) -> Result<AdaptReport, AdaptError> {
     cfg.optimizer.check().map_err(AdaptError::Optimizer)?;
     let rho0 = est.value(state.head.view(), buf)?;
@@ -383,7 +491,7 @@ pub fn adapt<
     state.good.clone_from(&state.head);
     while rho < 0.0 && report.steps < cfg.max_steps {
         state.grad.zero();
-        // `value` just left the last sample's rollout at this head on the tape.
+        // `value` just left the last samples' rollouts at this head on the tapes.
         est.value_and_grad_from(state.head.view(), buf, None, &mut state.grad, true)?;
         let ok = state.grad.all_finite() && {
             // Ascent on E[ρ]: the optimisers minimise, so step along −∇.

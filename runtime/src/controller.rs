@@ -103,7 +103,9 @@ enum RngSlot {
 }
 
 /// Mutable controller state, caller-owned (`static`-friendly): `T` steps per episode,
-/// `N = T + 1` states, up to `M` disturbance samples, `NS` signals, formulas of `CAP` nodes.
+/// `N = T + 1` states, up to `M` disturbance samples, `NS` signals, formulas of `CAP` nodes;
+/// the adaptation buffers' tape checkpoints `S`, `L`, tapes `MT` and gate tapes `G` (see
+/// [`AdaptBuffers`]: more tapes trade RAM for forward passes, never for different bits).
 pub struct ControllerState<
     const NX: usize,
     const NU: usize,
@@ -115,6 +117,8 @@ pub struct ControllerState<
     const CAP: usize,
     const S: usize = 0,
     const L: usize = N,
+    const MT: usize = 1,
+    const G: usize = 0,
 > {
     ready: bool,
     t: usize,
@@ -126,7 +130,7 @@ pub struct ControllerState<
     w: [[[f32; NU]; T]; M],
     plan: [[f32; NU]; T],
     rng: RngSlot,
-    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L>,
+    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
 }
 
 impl<
@@ -140,7 +144,9 @@ impl<
     const CAP: usize,
     const S: usize,
     const L: usize,
-> ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>
+    const MT: usize,
+    const G: usize,
+> ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>
 {
     const SHAPE_OK: () = assert!(N == T + 1 && T > 0 && M > 0, "need T > 0, N = T + 1, M > 0");
 
@@ -199,7 +205,9 @@ impl<
     const CAP: usize,
     const S: usize,
     const L: usize,
-> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>
+    const MT: usize,
+    const G: usize,
+> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>
 {
     fn default() -> Self {
         Self::new()
@@ -247,9 +255,11 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         const NS: usize,
         const S: usize,
         const L: usize,
+        const MT: usize,
+        const G: usize,
     >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
         init: &LstmState<NH>,
         signals: &SignalSet<NS>,
         seed: u64,
@@ -273,9 +283,11 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         const NS: usize,
         const S: usize,
         const L: usize,
+        const MT: usize,
+        const G: usize,
     >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
         tail: &[[f32; NX]],
     ) -> Result<f32, RobustnessError> {
         robustness(
@@ -296,9 +308,11 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         const NS: usize,
         const S: usize,
         const L: usize,
+        const MT: usize,
+        const G: usize,
     >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
         x: &[f32; NX],
     ) -> Result<([f32; NU], StepReport), StepError> {
         if !st.ready {
@@ -337,12 +351,12 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
                             },
                             &zero,
                             None,
-                            &mut st.buf.tape,
+                            st.buf.tape(),
                             None,
                         )
                         .map_err(|e| StepError::Adapt(e.into()))?;
                     for k in 0..T {
-                        st.plan[k] = st.buf.tape.head[k].u;
+                        st.plan[k] = st.buf.tapes[0].head[k].u;
                     }
                 }
                 st.plan[t]

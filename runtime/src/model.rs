@@ -254,10 +254,18 @@ impl<
 
     /// Starts an episode of `ctl` (made by [`Model::controller`]) in environment `env`
     /// (parameters for the spec's signals) with encoder input `input` from state `x0`.
-    pub fn reset<const T: usize, const N: usize, const M: usize, const S: usize, const L: usize>(
+    pub fn reset<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+    >(
         &self,
         ctl: &Controller<'_, '_, Bicycle, NX, NU, NH, CAP>,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
         env: &[f32],
         input: &E::Input,
         x0: &[f32; NX],

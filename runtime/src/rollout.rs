@@ -338,6 +338,74 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         Ok(())
     }
 
+    /// [`Rollout::forward`] of `B` rollouts from one start in lock step, one per disturbance
+    /// sequence `w[b]` (all of one length) onto `tapes[b]` (and `gates[b]`, in full mode): each
+    /// step evaluates the `B` LSTM steps in one pass over the weights
+    /// ([`crate::nn::Lstm::gates_many`]). Every tape gets the bits [`Rollout::forward`] gives
+    /// it.
+    pub fn forward_many<
+        const T: usize,
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const B: usize,
+    >(
+        &self,
+        head: Dense<'_, NH, NU>,
+        start: Start<'_, NX, NH>,
+        w: [&[[f32; NU]]; B],
+        tapes: [&mut Tape<NX, NU, NH, T, N, S, L>; B],
+        mut gates: Option<[&mut GateTape<NH, T>; B]>,
+    ) -> Result<(), RolloutError> {
+        let steps = w.first().map_or(0, |w| w.len());
+        if w.iter().any(|w| w.len() != steps) {
+            return Err(RolloutError::LengthMismatch);
+        }
+        if steps > T {
+            return Err(RolloutError::TooManySteps);
+        }
+        let lstm = self.policy.lstm;
+        let mut scratch: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
+        let (x0, prefix, init) = match start {
+            Start::Cached { x, state } => (x, false, *state),
+            Start::Initial { x, init } => (x, true, *init),
+        };
+        let mut cur = [init; B];
+        let mut tapes = tapes;
+        for (tape, c) in tapes.iter_mut().zip(&cur) {
+            tape.steps = steps;
+            tape.prefix = prefix;
+            tape.record(tape.first(), c);
+            tape.x[0] = x0;
+        }
+        for k in 0..steps {
+            if k > 0 || prefix {
+                let xin: [[f32; NX]; B] =
+                    core::array::from_fn(|b| self.policy.input.apply(&tapes[b].x[k]));
+                let mut next = [LstmState::<NH>::zeros(); B];
+                {
+                    let mut g: [&mut Gates<NH>; B] = match gates.as_mut() {
+                        Some(gt) => gt.each_mut().map(|t| &mut t.gates[k]),
+                        None => scratch.each_mut(),
+                    };
+                    lstm.step_many(&xin.each_ref(), &cur.each_ref(), &mut next, &mut g);
+                }
+                for (tape, n) in tapes.iter_mut().zip(&next) {
+                    tape.record(k + 1, n);
+                }
+                cur = next;
+            }
+            for ((tape, c), wb) in tapes.iter_mut().zip(&cur).zip(&w) {
+                let out = self.policy.control(head, &c.h);
+                let ua = self.dynamics.actuate(&out.u, &wb[k]);
+                tape.head[k] = out;
+                tape.w[k] = wb[k];
+                tape.x[k + 1] = self.dynamics.step(&tape.x[k], &ua);
+            }
+        }
+        Ok(())
+    }
+
     /// Reverse mode through a recorded rollout.
     ///
     /// `gx[k]` holds on entry the adjoint of `x̂_k` from the loss (k = 0..=K; `gx[0]` is

@@ -41,6 +41,15 @@ fn run<D: Dynamics<4, 2>>(
     dynamics: &D,
     cfg: &AdaptConfig,
 ) -> (tfstl::adapt::AdaptReport, Box<HeadState<NH, NU>>, Weights) {
+    run_in(dynamics, cfg, &mut Box::new(Buf::new()))
+}
+
+/// [`run`] in caller-chosen buffers (`MT` tapes, `G` gate tapes).
+fn run_in<D: Dynamics<4, 2>, const MT: usize, const G: usize>(
+    dynamics: &D,
+    cfg: &AdaptConfig,
+    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, 0, N, MT, G>,
+) -> (tfstl::adapt::AdaptReport, Box<HeadState<NH, NU>>, Weights) {
     let w = Weights::random(11);
     let policy = w.policy();
     let s = lstm_state(7);
@@ -62,8 +71,7 @@ fn run<D: Dynamics<4, 2>>(
     };
     let mut head = Box::new(HeadState::new());
     head.reset(w.head.view());
-    let mut buf = Box::new(Buf::new());
-    let r = adapt(cfg, &est, &mut head, &mut buf).unwrap();
+    let r = adapt(cfg, &est, &mut head, buf).unwrap();
     (r, head, w)
 }
 
@@ -245,4 +253,39 @@ fn reusing_the_estimates_tape_changes_no_bit() {
         let b: Vec<u32> = p.tensor(i).iter().map(|x| x.to_bits()).collect();
         assert_eq!(a, b);
     }
+}
+
+#[test]
+fn more_tapes_and_gate_tapes_change_no_bit() {
+    // Buffers that keep every sample's rollout (and its gates) skip forward passes; the
+    // reports and the adapted head must be those of one recompute-mode tape, bit for bit.
+    let cfg = AdaptConfig {
+        samples: M as u16,
+        max_steps: 3,
+        ..Default::default()
+    };
+    let bits = |r: &tfstl::adapt::AdaptReport, h: &HeadState<NH, NU>| {
+        let mut v = vec![
+            r.rho_before.to_bits(),
+            r.rho_after.to_bits(),
+            r.steps as u32,
+        ];
+        v.extend((0..2).flat_map(|i| h.head.tensor(i).iter().map(|x| x.to_bits())));
+        v
+    };
+    let (r1, h1, _) = run(&Bicycle::PAPER, &cfg);
+    assert_eq!(r1.steps, 3, "a case that takes every step: {r1:?}");
+    let want = bits(&r1, &h1);
+    let mut b2 = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 2, 0>::new());
+    let (r, h, _) = run_in(&Bicycle::PAPER, &cfg, &mut b2);
+    assert_eq!(bits(&r, &h), want, "2 tapes, recompute mode");
+    let mut b3 = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 2, 2>::new());
+    let (r, h, _) = run_in(&Bicycle::PAPER, &cfg, &mut b3);
+    assert_eq!(bits(&r, &h), want, "2 tapes with gates");
+    let mut bm = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, M, M>::new());
+    let (r, h, _) = run_in(&Bicycle::PAPER, &cfg, &mut bm);
+    assert_eq!(bits(&r, &h), want, "M tapes with gates");
+    let mut bx = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, { M + 1 }, 0>::new());
+    let (r, h, _) = run_in(&Bicycle::PAPER, &cfg, &mut bx);
+    assert_eq!(bits(&r, &h), want, "more tapes than samples");
 }

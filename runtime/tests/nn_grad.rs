@@ -6,7 +6,7 @@ mod common;
 use common::Rng;
 use common::*;
 use proptest::prelude::*;
-use tfstl::nn::kernel::{LANES, dot, gemv_acc, gemv_t, gemv_t_with};
+use tfstl::nn::kernel::{LANES, dot, gemv_acc, gemv_acc_many, gemv_t, gemv_t_rows};
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
     ParamSet, act,
@@ -373,11 +373,32 @@ proptest! {
         }
     }
 
+    /// `gemv_acc_many` gives each of its three inputs the bits of `gemv_acc` (output counts
+    /// below, at and beyond its blocks of 8).
+    #[test]
+    fn gemv_acc_many_is_gemv_acc_per_input(
+        (w, x, y) in (0usize..20, 1usize..40).prop_flat_map(|(ni, no)| (
+            prop::collection::vec(-10.0f32..10.0, ni * no),
+            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, ni), 3),
+            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
+        ))
+    ) {
+        let mut got = y.clone();
+        let [g0, g1, g2] = &mut got[..] else { unreachable!() };
+        gemv_acc_many(&mut [&mut g0[..], &mut g1[..], &mut g2[..]], &w, &[&x[0], &x[1], &x[2]]);
+        for b in 0..3 {
+            let mut want = y[b].clone();
+            gemv_acc(&mut want, &w, &x[b]);
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got[b]), bits(&want));
+        }
+    }
+
     /// `gemv_t` is, output by output, bit-equal to `dot` of the weight row with `dy`
-    /// (odd and even output counts: rows are processed in pairs).
+    /// (input counts around the groups of 2, 3 and 4 rows per pass).
     #[test]
     fn gemv_t_is_a_dot_per_row(
-        (ni, no, w, dy) in (0usize..9, 0usize..40).prop_flat_map(|(ni, no)| (
+        (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
             Just(ni), Just(no),
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(-10.0f32..10.0, no),
@@ -385,15 +406,17 @@ proptest! {
     ) {
         let mut got = vec![f32::NAN; ni];
         gemv_t(&mut got, &w, &dy);
-        let mut paired = vec![f32::NAN; ni];
-        gemv_t_with(&mut paired, &w, &dy, true);
-        let mut single = vec![f32::NAN; ni];
-        gemv_t_with(&mut single, &w, &dy, false);
+        let mut grouped = [vec![f32::NAN; ni], vec![f32::NAN; ni], vec![f32::NAN; ni], vec![f32::NAN; ni]];
+        gemv_t_rows::<1>(&mut grouped[0], &w, &dy);
+        gemv_t_rows::<2>(&mut grouped[1], &w, &dy);
+        gemv_t_rows::<3>(&mut grouped[2], &w, &dy);
+        gemv_t_rows::<4>(&mut grouped[3], &w, &dy);
         for i in 0..ni {
             let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy) };
             prop_assert_eq!(got[i].to_bits(), want.to_bits());
-            prop_assert_eq!(paired[i].to_bits(), want.to_bits());
-            prop_assert_eq!(single[i].to_bits(), want.to_bits());
+            for g in &grouped {
+                prop_assert_eq!(g[i].to_bits(), want.to_bits());
+            }
         }
     }
 

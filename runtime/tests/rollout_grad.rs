@@ -439,3 +439,170 @@ fn all_parameter_gradients_with_teacher_forcing() {
         }
     }
 }
+
+/// Nine disturbance samples: two lock-step groups of four and one left over.
+fn nine_samples() -> Vec<[[f32; NU]; T]> {
+    (0..3).flat_map(|s| disturbances(20 + s)).collect()
+}
+
+/// Every bit a tape holds for steps `0..steps` (states, controls, LSTM states).
+fn tape_bits<const S: usize, const L: usize>(tape: &Tape<NX, NU, NH, T, N, S, L>) -> Vec<u32> {
+    let mut v: Vec<u32> = tape
+        .states()
+        .iter()
+        .flatten()
+        .map(|x| x.to_bits())
+        .collect();
+    for k in 0..tape.steps() {
+        v.extend(tape.control(k).unwrap().map(f32::to_bits));
+    }
+    for k in 0..=tape.steps() {
+        match tape.lstm_state(k) {
+            Some(s) => v.extend(s.h.iter().chain(&s.c).map(|x| x.to_bits())),
+            None => v.push(u32::MAX),
+        }
+    }
+    v
+}
+
+#[test]
+fn lock_step_rollouts_are_the_single_ones() {
+    let w = Weights::random(4);
+    let policy = w.policy();
+    let (hist, s) = history(&w, 1);
+    let init = lstm_state(3);
+    let dist = nine_samples();
+    let ro = Rollout {
+        policy: &policy,
+        dynamics: &Bicycle::PAPER,
+    };
+    let starts = [
+        Start::Cached {
+            x: hist[1],
+            state: &s,
+        },
+        Start::Initial {
+            x: x0(),
+            init: &init,
+        },
+    ];
+    for (start, steps) in starts.into_iter().zip([T - 1, T]) {
+        let ws: [&[[f32; NU]]; 4] = core::array::from_fn(|b| &dist[b][..steps]);
+        let mut many: Vec<Tape<NX, NU, NH, T, N>> = (0..4).map(|_| Tape::new()).collect();
+        let mut gates: Vec<GateTape<NH, T>> = (0..4).map(|_| GateTape::new()).collect();
+        let [t0, t1, t2, t3] = &mut many[..] else {
+            unreachable!()
+        };
+        let [g0, g1, g2, g3] = &mut gates[..] else {
+            unreachable!()
+        };
+        ro.forward_many(
+            w.head.view(),
+            start,
+            ws,
+            [t0, t1, t2, t3],
+            Some([g0, g1, g2, g3]),
+        )
+        .unwrap();
+        for b in 0..4 {
+            let (mut one, mut g) = (Tape::<NX, NU, NH, T, N>::new(), GateTape::<NH, T>::new());
+            ro.forward(w.head.view(), start, ws[b], None, &mut one, Some(&mut g))
+                .unwrap();
+            assert_eq!(tape_bits(&many[b]), tape_bits(&one), "sample {b}");
+            let gb = |g: &GateTape<NH, T>| -> Vec<u32> {
+                g.gates
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .map(|x| x.to_bits())
+                    .collect()
+            };
+            assert_eq!(gb(&gates[b]), gb(&g), "gates of sample {b}");
+        }
+        // Recompute mode (no gate tapes) and a checkpointed tape.
+        let mut ck: Vec<Tape<NX, NU, NH, T, N, 5, 3>> = (0..4).map(|_| Tape::new()).collect();
+        let [c0, c1, c2, c3] = &mut ck[..] else {
+            unreachable!()
+        };
+        ro.forward_many(w.head.view(), start, ws, [c0, c1, c2, c3], None)
+            .unwrap();
+        for b in 0..4 {
+            let mut one = Tape::<NX, NU, NH, T, N, 5, 3>::new();
+            ro.forward(w.head.view(), start, ws[b], None, &mut one, None)
+                .unwrap();
+            assert_eq!(ck[b].states(), one.states(), "checkpointed sample {b}");
+        }
+    }
+    // Unequal lengths are an error, not a panic.
+    let mut tp: Vec<Tape<NX, NU, NH, T, N>> = (0..2).map(|_| Tape::new()).collect();
+    let [a, b] = &mut tp[..] else { unreachable!() };
+    let err = ro.forward_many(
+        w.head.view(),
+        starts[0],
+        [&dist[0][..3], &dist[1][..4]],
+        [a, b],
+        None,
+    );
+    assert_eq!(err, Err(tfstl::rollout::RolloutError::LengthMismatch));
+}
+
+#[test]
+fn lock_step_estimates_and_adaptation_change_no_bit() {
+    use tfstl::adapt::{AdaptConfig, HeadState, adapt};
+    let w = Weights::random(5);
+    let policy = w.policy();
+    let (hist, s) = history(&w, 1);
+    let signals = signals();
+    let formula = formula();
+    let dist = nine_samples();
+    for m in [4, 8, 9] {
+        let est = Estimate {
+            rollout: Rollout {
+                policy: &policy,
+                dynamics: &Bicycle::PAPER,
+            },
+            formula: &formula,
+            signals: &signals,
+            start: Start::Cached {
+                x: hist[1],
+                state: &s,
+            },
+            history: &hist,
+            w: &dist[..m],
+            steps: T - 1,
+            mode: Mode::Exact,
+        };
+        let mut one = Box::new(Buf::new());
+        let mut many = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 9, 9>::new());
+        let mut eight = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 8, 0>::new());
+        let r1 = est.value(w.head.view(), &mut one).unwrap();
+        assert_eq!(
+            r1.to_bits(),
+            est.value(w.head.view(), &mut many).unwrap().to_bits()
+        );
+        assert_eq!(
+            r1.to_bits(),
+            est.value(w.head.view(), &mut eight).unwrap().to_bits()
+        );
+        let cfg = AdaptConfig {
+            samples: m as u16,
+            max_steps: 3,
+            ..Default::default()
+        };
+        let mut heads = Vec::new();
+        for run in 0..3 {
+            let mut head = Box::new(HeadState::<NH, NU>::new());
+            head.reset(w.head.view());
+            let r = match run {
+                0 => adapt(&cfg, &est, &mut head, &mut one),
+                1 => adapt(&cfg, &est, &mut head, &mut many),
+                _ => adapt(&cfg, &est, &mut head, &mut eight),
+            }
+            .unwrap();
+            assert!(r.steps > 0, "a case that adapts: {r:?}");
+            heads.push((r.rho_after.to_bits(), r.steps, bits(&head.head)));
+        }
+        assert_eq!(heads[0], heads[1], "{m} samples, 9 tapes with gates");
+        assert_eq!(heads[0], heads[2], "{m} samples, 8 tapes");
+    }
+}

@@ -3,6 +3,7 @@
 
 use super::{LatencyError, Percentiles};
 use crate::task::Task;
+use crate::tfw::HOST_TAPES;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -198,7 +199,8 @@ impl Probe for Timer {
     }
 }
 
-type HostState<const NH: usize> = ControllerState<NX, NU, NH, T, N, MAX_SAMPLES, NS, CAP>;
+type HostState<const NH: usize> =
+    ControllerState<NX, NU, NH, T, N, MAX_SAMPLES, NS, CAP, 0, N, HOST_TAPES, HOST_TAPES>;
 
 /// Runs `episodes` on `workers` threads pinned to `cores`; returns the step times in ns.
 fn run_all<E, const NH: usize, const NE: usize>(

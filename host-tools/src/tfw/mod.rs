@@ -19,6 +19,10 @@ pub const HOST_CAP: usize = crate::spec::HOST_CAP;
 pub const HOST_NS: usize = 16;
 /// Signal-template term capacity of blobs on the host.
 pub const HOST_NT: usize = 16;
+/// Rollout tapes, each with a gate tape, in the host's controller states: adaptation with up
+/// to this many samples runs no forward pass for a gradient and recomputes no LSTM gates
+/// (`tfstl::adapt::AdaptBuffers`; the bits are the firmware's, which keeps one tape).
+pub const HOST_TAPES: usize = 16;
 
 /// A model configuration at the host capacities.
 pub type HostConfig = ModelConfig<HOST_CAP, HOST_NS, HOST_NT>;

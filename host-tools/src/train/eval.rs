@@ -13,6 +13,7 @@ use super::batch::{N, T};
 use super::data::{derive, stream};
 use super::report::Quantiles;
 use crate::task::{Env, NU, NX, TASK_CAP, TASK_NS, TASK_NT, Task};
+use crate::tfw::HOST_TAPES;
 use rayon::prelude::*;
 use serde::Serialize;
 use tfstl::controller::{ControllerState, Strategy};
@@ -27,7 +28,7 @@ pub const MAX_SAMPLES: usize = 8;
 
 /// The controller state the evaluator uses.
 pub type EvalState<const NH: usize> =
-    ControllerState<NX, NU, NH, T, N, MAX_SAMPLES, TASK_NS, TASK_CAP>;
+    ControllerState<NX, NU, NH, T, N, MAX_SAMPLES, TASK_NS, TASK_CAP, 0, N, HOST_TAPES, HOST_TAPES>;
 
 /// One closed-loop episode.
 #[derive(Clone, Debug, PartialEq, Serialize)]

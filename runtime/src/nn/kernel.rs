@@ -58,43 +58,93 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     }
 }
 
+/// Outputs per block of [`gemv_acc_many`] (each block keeps `B · MANY_BLOCK` sums in
+/// registers; 8 with four inputs fills half the host's vector registers without spilling).
+const MANY_BLOCK: usize = 16;
+
+/// [`gemv_acc`] for `B` input vectors in one pass over `w`: `ys[b][o] += Σ_i xs[b][i] ·
+/// w[i·n + o]`, each weight loaded once for all `B`. Every output's sum is [`gemv_acc`]'s,
+/// bit for bit (the same order over `i`; only the outputs are grouped differently).
+#[inline]
+pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[&[f32]; B]) {
+    let n = ys.first().map_or(0, |y| y.len());
+    debug_assert!(ys.iter().all(|y| y.len() == n));
+    debug_assert!(xs.iter().all(|x| x.len() * n == w.len()));
+    if n == 0 {
+        return;
+    }
+    let nb = n / MANY_BLOCK;
+    for b in 0..nb {
+        let cols = b * MANY_BLOCK..(b + 1) * MANY_BLOCK;
+        let mut acc = [[0.0f32; MANY_BLOCK]; B];
+        for (a, y) in acc.iter_mut().zip(ys.iter()) {
+            if let Some(yb) = y.get(cols.clone()) {
+                a.copy_from_slice(yb);
+            }
+        }
+        for (i, row) in w.chunks_exact(n).enumerate() {
+            let Some(wb) = row.get(cols.clone()) else {
+                continue;
+            };
+            for (a, x) in acc.iter_mut().zip(xs) {
+                let xi = x.get(i).copied().unwrap_or(0.0);
+                for k in 0..MANY_BLOCK {
+                    a[k] += wb[k] * xi;
+                }
+            }
+        }
+        for (a, y) in acc.iter().zip(ys.iter_mut()) {
+            if let Some(yb) = y.get_mut(cols.clone()) {
+                yb.copy_from_slice(a);
+            }
+        }
+    }
+    let t0 = nb * MANY_BLOCK;
+    for (y, x) in ys.iter_mut().zip(xs) {
+        let Some(yt) = y.get_mut(t0..) else {
+            continue;
+        };
+        for (row, &xi) in w.chunks_exact(n).zip(x.iter()) {
+            if let Some(wt) = row.get(t0..) {
+                axpy(yt, xi, wt);
+            }
+        }
+    }
+}
+
 /// `dx[i] = Σ_o w[i·n + o] · dy[o]`, `n = dy.len()` (the transpose of [`gemv_acc`]; overwrites
 /// `dx`). Each sum is a [`dot`].
 #[inline]
 pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
-    gemv_t_with(dx, w, dy, PAIRED_ROWS);
+    gemv_t_rows::<ROWS_PER_PASS>(dx, w, dy);
 }
 
-/// Whether [`gemv_t`] takes two weight rows per pass over `dy`: on 32-bit Arm that saves the
-/// reloads of `dy` (−6 % instructions in a backward rollout under QEMU); on the host the
-/// row-by-row loop vectorises better (the paired loop was 25 % slower in criterion). The bits
-/// are the same either way.
-const PAIRED_ROWS: bool = cfg!(target_arch = "arm");
+/// Weight rows [`gemv_t`] takes per pass over `dy`: rows share the loads of `dy`, and each
+/// row's [`LANES`] partial sums are independent chains of adds. On the host four rows keep
+/// the adders busy (eight chains instead of two: a backward rollout at NH = 128 took 0.72 ms
+/// with one row, see the README); on 32-bit Arm two (four spill the FPU registers; two save
+/// the reloads of `dy`, −6 % instructions in a backward rollout under QEMU). The bits are the
+/// same either way.
+const ROWS_PER_PASS: usize = if cfg!(target_arch = "arm") { 2 } else { 4 };
 
-/// [`gemv_t`] with the row pairing chosen by the caller (`paired` false: one [`dot`] per row),
-/// so tests on any target can check both paths against `dot`.
+/// [`gemv_t`] with `R` rows per pass over `dy` (the tail one row at a time), so tests on any
+/// target can check every grouping against [`dot`].
 #[doc(hidden)]
 #[inline]
-pub fn gemv_t_with(dx: &mut [f32], w: &[f32], dy: &[f32], paired: bool) {
+pub fn gemv_t_rows<const R: usize>(dx: &mut [f32], w: &[f32], dy: &[f32]) {
     debug_assert_eq!(w.len(), dx.len() * dy.len());
     if dy.is_empty() {
         dx.fill(0.0);
         return;
     }
     let mut rows = w.chunks_exact(dy.len());
-    if !paired {
-        for (d, row) in dx.iter_mut().zip(rows) {
-            *d = dot(row, dy);
-        }
-        return;
-    }
-    // Two rows at a time share the loads of `dy`; each row's sum is still exactly `dot`'s.
-    let (pairs, rest) = dx.as_chunks_mut::<2>();
-    for d in pairs {
-        let (Some(r0), Some(r1)) = (rows.next(), rows.next()) else {
+    let (groups, rest) = dx.as_chunks_mut::<R>();
+    for d in groups {
+        let group: [Option<&[f32]>; R] = core::array::from_fn(|_| rows.next());
+        if group.iter().any(Option::is_none) {
             return;
-        };
-        (d[0], d[1]) = dot2(r0, r1, dy);
+        }
+        *d = dot_rows(&group.map(|r| r.unwrap_or(&[])), dy);
     }
     for (d, row) in rest.iter_mut().zip(rows) {
         *d = dot(row, dy);
@@ -145,27 +195,29 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     r
 }
 
-/// `(dot(a0, b), dot(a1, b))`, bit for bit, with one pass over `b`.
+/// `[dot(rows[0], b), …]`, bit for bit, with one pass over `b` (rows shorter than `b` count
+/// as zero-padded).
 #[inline]
-fn dot2(a0: &[f32], a1: &[f32], b: &[f32]) -> (f32, f32) {
-    debug_assert!(a0.len() == b.len() && a1.len() == b.len());
-    let (c0, r0) = a0.as_chunks::<LANES>();
-    let (c1, r1) = a1.as_chunks::<LANES>();
+fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
     let (cb, rb) = b.as_chunks::<LANES>();
-    let mut s = [0.0f32; LANES];
-    let mut t = [0.0f32; LANES];
-    for ((x0, x1), xb) in c0.iter().zip(c1).zip(cb) {
-        for l in 0..LANES {
-            s[l] += x0[l] * xb[l];
-            t[l] += x1[l] * xb[l];
+    let mut chunks = rows.map(|r| r.as_chunks::<LANES>().0.iter());
+    let mut s = [[0.0f32; LANES]; R];
+    for xb in cb {
+        for (sr, it) in s.iter_mut().zip(chunks.iter_mut()) {
+            if let Some(x) = it.next() {
+                for l in 0..LANES {
+                    sr[l] += x[l] * xb[l];
+                }
+            }
         }
     }
-    let (mut p, mut q) = (lane_sum(&s), lane_sum(&t));
-    for ((&x0, &x1), &y) in r0.iter().zip(r1).zip(rb) {
-        p += x0 * y;
-        q += x1 * y;
-    }
-    (p, q)
+    core::array::from_fn(|r| {
+        let mut p = lane_sum(&s[r]);
+        for (&x, &y) in rows[r].as_chunks::<LANES>().1.iter().zip(rb) {
+            p += x * y;
+        }
+        p
+    })
 }
 
 /// The fixed tree of [`dot`]'s partial sums.

@@ -13,7 +13,7 @@
 
 use super::ParamSet;
 use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
-use super::kernel::{add_assign, gemv_acc, gemv_t, ger_acc};
+use super::kernel::{add_assign, gemv_acc, gemv_acc_many, gemv_t, ger_acc};
 
 /// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
 pub type Gates<const NH: usize> = [[f32; NH]; 4];
@@ -80,17 +80,41 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
         }
         gemv_acc(z, self.w_ih.as_flattened().as_flattened(), x);
         gemv_acc(z, self.w_hh.as_flattened().as_flattened(), h);
-        for v in gates[GATE_I].iter_mut() {
-            *v = sigmoid(*v);
+        activate(gates);
+    }
+
+    /// [`Lstm::gates`] for `B` inputs and hidden states in one pass over the weights (the
+    /// same bits for each as `B` calls of [`Lstm::gates`]).
+    #[inline]
+    pub fn gates_many<const B: usize>(
+        &self,
+        x: &[&[f32; NI]; B],
+        h: &[&[f32; NH]; B],
+        gates: &mut [&mut Gates<NH>; B],
+    ) {
+        for g in gates.iter_mut() {
+            for ((zk, &bi), &bh) in g
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(self.b_ih.as_flattened())
+                .zip(self.b_hh.as_flattened())
+            {
+                *zk = bi + bh;
+            }
         }
-        for v in gates[GATE_F].iter_mut() {
-            *v = sigmoid(*v);
-        }
-        for v in gates[GATE_G].iter_mut() {
-            *v = tanh(*v);
-        }
-        for v in gates[GATE_O].iter_mut() {
-            *v = sigmoid(*v);
+        let mut z = gates.each_mut().map(|g| g.as_flattened_mut());
+        gemv_acc_many(
+            &mut z,
+            self.w_ih.as_flattened().as_flattened(),
+            &x.map(|v| v.as_slice()),
+        );
+        gemv_acc_many(
+            &mut z,
+            self.w_hh.as_flattened().as_flattened(),
+            &h.map(|v| v.as_slice()),
+        );
+        for g in gates.iter_mut() {
+            activate(g);
         }
     }
 
@@ -106,6 +130,22 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     ) {
         self.gates(x, &s.h, gates);
         cell(gates, &s.c, &mut out.h, &mut out.c);
+    }
+
+    /// [`Lstm::step`] for `B` inputs and states in one pass over the weights (the same bits
+    /// for each as `B` calls of [`Lstm::step`]).
+    #[inline]
+    pub fn step_many<const B: usize>(
+        &self,
+        x: &[&[f32; NI]; B],
+        s: &[&LstmState<NH>; B],
+        out: &mut [LstmState<NH>; B],
+        gates: &mut [&mut Gates<NH>; B],
+    ) {
+        self.gates_many(x, &s.map(|s| &s.h), gates);
+        for ((g, s), o) in gates.iter().zip(s).zip(out.iter_mut()) {
+            cell(g, &s.c, &mut o.h, &mut o.c);
+        }
     }
 
     /// One step updating `s` in place; same arithmetic (and bits) as [`Lstm::step`].
@@ -167,6 +207,23 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
             add_assign(g.b_ih.as_flattened_mut(), dzf);
             add_assign(g.b_hh.as_flattened_mut(), dzf);
         }
+    }
+}
+
+/// The gate nonlinearities in place: σ on i, f, o and tanh on g.
+#[inline]
+fn activate<const NH: usize>(gates: &mut Gates<NH>) {
+    for v in gates[GATE_I].iter_mut() {
+        *v = sigmoid(*v);
+    }
+    for v in gates[GATE_F].iter_mut() {
+        *v = sigmoid(*v);
+    }
+    for v in gates[GATE_G].iter_mut() {
+        *v = tanh(*v);
+    }
+    for v in gates[GATE_O].iter_mut() {
+        *v = sigmoid(*v);
     }
 }
 
