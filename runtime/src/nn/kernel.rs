@@ -199,6 +199,12 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// as zero-padded).
 #[inline]
 fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
+    if let [a0, a1] = rows[..] {
+        // Two rows: the zipped loop, which Thumb-2 code generation handles with fewer
+        // instructions than the general one (−0.6 % in a backward rollout under QEMU).
+        let (p, q) = dot2(a0, a1, b);
+        return core::array::from_fn(|r| if r == 0 { p } else { q });
+    }
     let (cb, rb) = b.as_chunks::<LANES>();
     let mut chunks = rows.map(|r| r.as_chunks::<LANES>().0.iter());
     let mut s = [[0.0f32; LANES]; R];
@@ -218,6 +224,29 @@ fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
         }
         p
     })
+}
+
+/// `(dot(a0, b), dot(a1, b))`, bit for bit, with one pass over `b`.
+#[inline]
+fn dot2(a0: &[f32], a1: &[f32], b: &[f32]) -> (f32, f32) {
+    debug_assert!(a0.len() == b.len() && a1.len() == b.len());
+    let (c0, r0) = a0.as_chunks::<LANES>();
+    let (c1, r1) = a1.as_chunks::<LANES>();
+    let (cb, rb) = b.as_chunks::<LANES>();
+    let mut s = [0.0f32; LANES];
+    let mut t = [0.0f32; LANES];
+    for ((x0, x1), xb) in c0.iter().zip(c1).zip(cb) {
+        for l in 0..LANES {
+            s[l] += x0[l] * xb[l];
+            t[l] += x1[l] * xb[l];
+        }
+    }
+    let (mut p, mut q) = (lane_sum(&s), lane_sum(&t));
+    for ((&x0, &x1), &y) in r0.iter().zip(r1).zip(rb) {
+        p += x0 * y;
+        q += x1 * y;
+    }
+    (p, q)
 }
 
 /// The fixed tree of [`dot`]'s partial sums.
