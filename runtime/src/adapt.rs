@@ -2,10 +2,11 @@
 //! predicted trajectory over `M` disturbance samples; while it is negative and fewer than
 //! `N_gd` steps were taken, take one optimiser step on the head along ∇E\[ρ\].
 //!
-//! Worst-case work per call is fixed by `(M, N_gd, K)`: one forward pass of `M` rollouts, then
-//! per step `M` backward passes, `M − 1` forward passes for the gradient (the last sample's
-//! rollout is still on the tape from the estimate) and `M` forward passes for the new
-//! estimate: for M = 1 and N_gd = 3, four forward and three backward passes. A step that
+//! Worst-case work per call is fixed by `(M, N_gd, K)` and the buffers: one forward pass of `M`
+//! rollouts, then per step `M` backward passes and `M` forward passes for the new estimate.
+//! The gradient re-runs the forward passes of the samples whose rollouts are no longer on a
+//! tape: with one tape (the firmware's [`AdaptBuffers`]) `M − 1` of them — for M = 1 and
+//! N_gd = 3, four forward and three backward passes — with a tape per sample none. A step that
 //! yields a non-finite parameter, gradient or robustness is undone: the head returns to the
 //! last good one and the optimiser state is cleared.
 

@@ -6,7 +6,7 @@ mod common;
 use common::Rng;
 use common::*;
 use proptest::prelude::*;
-use tfstl::nn::kernel::{LANES, dot, gemv_acc, gemv_acc_many, gemv_t, gemv_t_rows};
+use tfstl::nn::kernel::{LANES, dot, gemv_acc, gemv_acc_many, gemv_t, gemv_t_pairs, gemv_t_rows};
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
     ParamSet, act,
@@ -406,7 +406,8 @@ proptest! {
     ) {
         let mut got = vec![f32::NAN; ni];
         gemv_t(&mut got, &w, &dy);
-        let mut grouped = [vec![f32::NAN; ni], vec![f32::NAN; ni], vec![f32::NAN; ni], vec![f32::NAN; ni]];
+        let mut grouped = [(); 5].map(|_| vec![f32::NAN; ni]);
+        gemv_t_pairs(&mut grouped[4], &w, &dy);
         gemv_t_rows::<1>(&mut grouped[0], &w, &dy);
         gemv_t_rows::<2>(&mut grouped[1], &w, &dy);
         gemv_t_rows::<3>(&mut grouped[2], &w, &dy);

@@ -114,18 +114,20 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
 
 /// `dx[i] = Σ_o w[i·n + o] · dy[o]`, `n = dy.len()` (the transpose of [`gemv_acc`]; overwrites
 /// `dx`). Each sum is a [`dot`].
+///
+/// Rows are taken several per pass over `dy`, sharing its loads, with each row's [`LANES`]
+/// partial sums as independent chains of adds: two on 32-bit Arm ([`gemv_t_pairs`]: −6 %
+/// instructions in a backward rollout under QEMU; four spill the FPU registers), four on the
+/// host ([`gemv_t_rows`]: eight chains keep its adders busy; a full-tape backward rollout at
+/// NH = 128 went from 0.72 to 0.44 ms). The bits are the same either way.
 #[inline]
 pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
-    gemv_t_rows::<ROWS_PER_PASS>(dx, w, dy);
+    if cfg!(target_arch = "arm") {
+        gemv_t_pairs(dx, w, dy);
+    } else {
+        gemv_t_rows::<4>(dx, w, dy);
+    }
 }
-
-/// Weight rows [`gemv_t`] takes per pass over `dy`: rows share the loads of `dy`, and each
-/// row's [`LANES`] partial sums are independent chains of adds. On the host four rows keep
-/// the adders busy (eight chains instead of two: a backward rollout at NH = 128 took 0.72 ms
-/// with one row, see the README); on 32-bit Arm two (four spill the FPU registers; two save
-/// the reloads of `dy`, −6 % instructions in a backward rollout under QEMU). The bits are the
-/// same either way.
-const ROWS_PER_PASS: usize = if cfg!(target_arch = "arm") { 2 } else { 4 };
 
 /// [`gemv_t`] with `R` rows per pass over `dy` (the tail one row at a time), so tests on any
 /// target can check every grouping against [`dot`].
@@ -145,6 +147,29 @@ pub fn gemv_t_rows<const R: usize>(dx: &mut [f32], w: &[f32], dy: &[f32]) {
             return;
         }
         *d = dot_rows(&group.map(|r| r.unwrap_or(&[])), dy);
+    }
+    for (d, row) in rest.iter_mut().zip(rows) {
+        *d = dot(row, dy);
+    }
+}
+
+/// [`gemv_t`] two rows per pass, written out for Thumb-2 code generation (the general
+/// [`gemv_t_rows`] with two rows costs 3 % more instructions in an NH = 32 adapting step).
+#[doc(hidden)]
+#[inline]
+pub fn gemv_t_pairs(dx: &mut [f32], w: &[f32], dy: &[f32]) {
+    debug_assert_eq!(w.len(), dx.len() * dy.len());
+    if dy.is_empty() {
+        dx.fill(0.0);
+        return;
+    }
+    let mut rows = w.chunks_exact(dy.len());
+    let (pairs, rest) = dx.as_chunks_mut::<2>();
+    for d in pairs {
+        let (Some(r0), Some(r1)) = (rows.next(), rows.next()) else {
+            return;
+        };
+        (d[0], d[1]) = dot2(r0, r1, dy);
     }
     for (d, row) in rest.iter_mut().zip(rows) {
         *d = dot(row, dy);
@@ -199,12 +224,6 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// as zero-padded).
 #[inline]
 fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
-    if let [a0, a1] = rows[..] {
-        // Two rows: the zipped loop, which Thumb-2 code generation handles with fewer
-        // instructions than the general one (−0.6 % in a backward rollout under QEMU).
-        let (p, q) = dot2(a0, a1, b);
-        return core::array::from_fn(|r| if r == 0 { p } else { q });
-    }
     let (cb, rb) = b.as_chunks::<LANES>();
     let mut chunks = rows.map(|r| r.as_chunks::<LANES>().0.iter());
     let mut s = [[0.0f32; LANES]; R];
