@@ -272,6 +272,19 @@ impl<
         Ok(())
     }
 
+    /// Sample `i`'s rollout onto `tape` (and `gates`).
+    fn roll<const N: usize, const S: usize, const L: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        i: usize,
+        tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+        gates: Option<&mut GateTape<NH, T>>,
+    ) -> Result<(), RolloutError> {
+        let w = self.w.get(i).ok_or(RolloutError::LengthMismatch)?;
+        let w = w.get(..self.steps).ok_or(RolloutError::TooManySteps)?;
+        self.rollout.forward(head, self.start, w, None, tape, gates)
+    }
+
     /// E\[ρ\] with head `head`. Sample `i` is rolled out on tape `i % MT`, so the last
     /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥ 4`, four
     /// samples at a time in lock step ([`Rollout::forward_many`], the same bits).
@@ -324,14 +337,7 @@ impl<
                     LOCK_STEP
                 }
                 None => {
-                    self.rollout.forward(
-                        head,
-                        self.start,
-                        &self.w[i][..k],
-                        None,
-                        &mut buf.tapes[slot],
-                        buf.gates.get_mut(slot),
-                    )?;
+                    self.roll(head, i, &mut buf.tapes[slot], buf.gates.get_mut(slot))?;
                     1
                 }
             };
@@ -409,14 +415,7 @@ impl<
                 None => buf.gates.get_mut(slot),
             };
             if i < first_held {
-                self.rollout.forward(
-                    head,
-                    self.start,
-                    &self.w[i][..k],
-                    None,
-                    &mut buf.tapes[slot],
-                    gt,
-                )?;
+                self.roll(head, i, &mut buf.tapes[slot], gt)?;
             }
             let tape = &mut buf.tapes[slot];
             let gx = &mut buf.gx[..k + 1];

@@ -5,8 +5,8 @@ use crate::task::planes;
 use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HOST_TAPES, TfwFile, WeightsError};
-use tfstl::controller::{ControllerState, Strategy};
+use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostState, TfwFile, WeightsError};
+use tfstl::controller::Strategy;
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::{CnnScratch, MlpEncoder, MlpEncoderTape};
 use tfstl::model::{EnvEncoder, Model, NU, NX};
@@ -120,22 +120,7 @@ impl<E: EnvEncoder<NE>, const NH: usize, const NE: usize> HorizonVisitor
     fn run<const T: usize, const N: usize>(self) -> Out {
         let (model, e) = (self.model, self.e);
         let ctl = model.controller(e.strategy);
-        let mut st: Box<
-            ControllerState<
-                NX,
-                NU,
-                NH,
-                T,
-                N,
-                MAX_SAMPLES,
-                HOST_NS,
-                HOST_CAP,
-                0,
-                N,
-                HOST_TAPES,
-                HOST_TAPES,
-            >,
-        > = Box::new(ControllerState::new());
+        let mut st: Box<HostState<NH, T, N, MAX_SAMPLES>> = Box::new(HostState::new());
         model
             .reset(
                 &ctl,

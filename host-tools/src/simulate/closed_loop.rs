@@ -7,12 +7,12 @@ use crate::task::{Task, planes};
 use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HOST_TAPES, TfwFile};
+use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostState, TfwFile};
 use cpu_time::ThreadTime;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::time::Instant;
-use tfstl::controller::{ControllerState, Strategy};
+use tfstl::controller::Strategy;
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::{CnnScratch, InitStateTape, MlpEncoder, MlpEncoderTape};
 use tfstl::model::{EnvEncoder, Model, NU, NX};
@@ -343,22 +343,7 @@ impl<'m, 'a, E: EnvEncoder<NE>, const NH: usize, const NE: usize> Episode<'m, 'a
     fn runtime<const T: usize, const N: usize>(&self, strategy: Strategy) -> Result<Run, String> {
         let model = self.model;
         let ctl = model.controller(strategy);
-        let mut st: Box<
-            ControllerState<
-                NX,
-                NU,
-                NH,
-                T,
-                N,
-                MAX_SAMPLES,
-                HOST_NS,
-                HOST_CAP,
-                0,
-                N,
-                HOST_TAPES,
-                HOST_TAPES,
-            >,
-        > = Box::new(ControllerState::new());
+        let mut st: Box<HostState<NH, T, N, MAX_SAMPLES>> = Box::new(HostState::new());
         ctl.reset(&mut st, &self.init, &self.signals, self.trial.seed);
         let bike = &model.config.dynamics;
         let mut rec = Recorder::new(self.trial.x0, T);

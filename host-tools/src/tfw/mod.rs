@@ -24,6 +24,24 @@ pub const HOST_NT: usize = 16;
 /// (`tfstl::adapt::AdaptBuffers`; the bits are the firmware's, which keeps one tape).
 pub const HOST_TAPES: usize = 16;
 
+/// The controller state the host's commands step blobs with: horizon `T`, `N = T + 1`, up to
+/// `M` samples, the host capacities and [`HOST_TAPES`] tapes.
+pub type HostState<const NH: usize, const T: usize, const N: usize, const M: usize> =
+    tfstl::controller::ControllerState<
+        { crate::task::NX },
+        { crate::task::NU },
+        NH,
+        T,
+        N,
+        M,
+        HOST_NS,
+        HOST_CAP,
+        0,
+        N,
+        HOST_TAPES,
+        HOST_TAPES,
+    >;
+
 /// A model configuration at the host capacities.
 pub type HostConfig = ModelConfig<HOST_CAP, HOST_NS, HOST_NT>;
 
