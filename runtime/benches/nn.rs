@@ -1,5 +1,6 @@
-//! Network kernels at the paper's sizes: LSTM 4 → 128 (step, gate recompute, VJP), the head,
-//! the init nets and the 4×480×480 CNN.
+//! Network kernels at the paper's sizes: LSTM 4 → 128 (step, gate recompute, two samples in one
+//! pass, VJP), the head, the init nets and the 4×480×480 CNN; and the core's f32 ceiling (the
+//! add latency, which gives the clock, and independent multiply-add throughput).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -40,6 +41,17 @@ fn bench_lstm(c: &mut Criterion) {
     });
     c.bench_function("lstm_gates_4x128", |b| {
         b.iter(|| lstm.gates(black_box(&x), black_box(&s0.h), &mut gates))
+    });
+    let mut gates2: [Gates<NH>; 2] = [[[0.0; NH]; 4]; 2];
+    c.bench_function("lstm_gates_many_2x4x128", |b| {
+        b.iter(|| {
+            let [g0, g1] = &mut gates2;
+            lstm.gates_many(
+                black_box(&[&x, &x]),
+                black_box(&[&s0.h, &s0.h]),
+                &mut [g0, g1],
+            )
+        })
     });
     lstm.step(&x, &s0, &mut out, &mut gates);
     let mut grad = Box::new(LstmParams::<NX, NH>::zeros());
@@ -136,5 +148,38 @@ fn bench_cnn(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_lstm, bench_head_and_init, bench_cnn);
+/// The f32 ceiling of one core: 1024 dependent adds (their latency, 3 cycles on Zen 1, gives
+/// the clock) and 24 independent multiply-adds (6 chains of 4 lanes, enough to hide the add
+/// latency, few enough to stay in 16 vector registers) × 1024 with one load each round, which
+/// only the core's multiply and add pipes limit.
+fn bench_peak(c: &mut Criterion) {
+    c.bench_function("f32_add_chain_1024", |b| {
+        b.iter(|| {
+            let a = black_box(1.0e-3f32);
+            let mut s = black_box(0.0f32);
+            for _ in 0..1024 {
+                s += a;
+            }
+            s
+        })
+    });
+    let ys: Vec<[f32; 4]> = (0..64).map(|i| [1.0 + i as f32 * 1e-3; 4]).collect();
+    c.bench_function("f32_mul_add_24x1024", |b| {
+        b.iter(|| {
+            let x = black_box([[0.999f32; 4]; 6]);
+            let mut acc = [[0.0f32; 4]; 6];
+            for i in 0..1024 {
+                let y = ys[i % 64];
+                for r in 0..6 {
+                    for l in 0..4 {
+                        acc[r][l] += x[r][l] * y[l];
+                    }
+                }
+            }
+            acc
+        })
+    });
+}
+
+criterion_group!(benches, bench_lstm, bench_head_and_init, bench_cnn, bench_peak);
 criterion_main!(benches);
