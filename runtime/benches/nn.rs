@@ -181,5 +181,11 @@ fn bench_peak(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_lstm, bench_head_and_init, bench_cnn, bench_peak);
+criterion_group!(
+    benches,
+    bench_lstm,
+    bench_head_and_init,
+    bench_cnn,
+    bench_peak
+);
 criterion_main!(benches);

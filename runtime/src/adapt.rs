@@ -286,8 +286,9 @@ impl<
     }
 
     /// E\[ρ\] with head `head`. Sample `i` is rolled out on tape `i % MT`, so the last
-    /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥ 4`, four
-    /// samples at a time in lock step ([`Rollout::forward_many`], the same bits).
+    /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥ 2`, two
+    /// samples at a time in lock step ([`Rollout::forward_many`], the same bits; four were
+    /// slower on the host at NH = 128, their tapes crowding the weights out of the cache).
     pub fn value<
         const N: usize,
         const S: usize,

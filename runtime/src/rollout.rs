@@ -354,7 +354,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         head: Dense<'_, NH, NU>,
         start: Start<'_, NX, NH>,
         w: [&[[f32; NU]]; B],
-        tapes: [&mut Tape<NX, NU, NH, T, N, S, L>; B],
+        mut tapes: [&mut Tape<NX, NU, NH, T, N, S, L>; B],
         mut gates: Option<[&mut GateTape<NH, T>; B]>,
     ) -> Result<(), RolloutError> {
         let steps = w.first().map_or(0, |w| w.len());
@@ -371,7 +371,6 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             Start::Initial { x, init } => (x, true, *init),
         };
         let mut cur = [init; B];
-        let mut tapes = tapes;
         for (tape, c) in tapes.iter_mut().zip(&cur) {
             tape.steps = steps;
             tape.prefix = prefix;

@@ -59,7 +59,8 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
 }
 
 /// Outputs per block of [`gemv_acc_many`] (each block keeps `B · MANY_BLOCK` sums in
-/// registers; 8 with four inputs fills half the host's vector registers without spilling).
+/// registers: with the two inputs the estimates pass, 8 of the host's 16 vector registers;
+/// rollout + ρ at NH = 128, M = 4 took 1.85 ms with 16, 2.16 ms with 8).
 const MANY_BLOCK: usize = 16;
 
 /// [`gemv_acc`] for `B` input vectors in one pass over `w`: `ys[b][o] += Σ_i xs[b][i] ·
