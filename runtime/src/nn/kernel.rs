@@ -120,7 +120,7 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
 /// partial sums as independent chains of adds: two on 32-bit Arm ([`gemv_t_pairs`]: −6 %
 /// instructions in a backward rollout under QEMU; four spill the FPU registers), four on the
 /// host ([`gemv_t_rows`]: eight chains keep its adders busy; a full-tape backward rollout at
-/// NH = 128 went from 0.72 to 0.44 ms). The bits are the same either way.
+/// NH = 128 went from ≈ 0.71 to ≈ 0.49 ms). The bits are the same either way.
 #[inline]
 pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
     if cfg!(target_arch = "arm") {
