@@ -307,25 +307,24 @@ impl<
         let mut i = 0;
         while i < self.w.len() {
             let slot = i % MT;
-            let group = if MT >= LOCK_STEP && slot + LOCK_STEP <= MT {
-                self.w.get(i..i + LOCK_STEP)
+            // Two samples and two tapes from `slot` on (with one tape, never: this folds away).
+            let pair = if MT >= LOCK_STEP {
+                self.w
+                    .get(i..)
+                    .and_then(|w| w.first_chunk::<LOCK_STEP>())
+                    .zip(
+                        buf.tapes
+                            .get_mut(slot..)
+                            .and_then(|t| t.first_chunk_mut::<LOCK_STEP>()),
+                    )
             } else {
                 None
             };
-            let n = match group {
-                Some(ws) => {
-                    let (Some(tapes), Some(ws)) = (
-                        buf.tapes.get_mut(slot..slot + LOCK_STEP),
-                        ws.first_chunk::<LOCK_STEP>(),
-                    ) else {
-                        return Err(RolloutError::LengthMismatch.into());
-                    };
-                    let Some(tapes) = tapes.first_chunk_mut::<LOCK_STEP>() else {
-                        return Err(RolloutError::LengthMismatch.into());
-                    };
+            let n = match pair {
+                Some((ws, tapes)) => {
                     let gates = buf
                         .gates
-                        .get_mut(slot..slot + LOCK_STEP)
+                        .get_mut(slot..)
                         .and_then(|g| g.first_chunk_mut::<LOCK_STEP>())
                         .map(|g| g.each_mut());
                     self.rollout.forward_many(
