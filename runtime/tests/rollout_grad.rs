@@ -11,7 +11,37 @@ use tfstl::nn::{DenseParams, LstmParams, LstmState, ParamSet};
 use tfstl::policy::Policy;
 use tfstl::robustness::{TrajectoryBuffers, robustness, robustness_grad};
 use tfstl::rollout::{GateTape, Grads, Rollout, Start, Tape, Teacher};
-use tfstl::stl::Mode;
+use tfstl::stl::{Formula, Mode, SignalSet};
+
+/// E[ρ] of the bicycle closed loop after the observed history `hist` (cached LSTM state `s`)
+/// to the horizon, under the disturbance samples `w`.
+fn after_history<'a, 'w>(
+    policy: &'a Policy<'w, NX, NU, NH>,
+    formula: &'a Formula<CAP>,
+    signals: &'a SignalSet<NS>,
+    hist: &'a [[f32; NX]],
+    s: &'a LstmState<NH>,
+    w: &'a [[[f32; NU]; T]],
+    mode: Mode,
+) -> Estimate<'a, 'w, Bicycle, NX, NU, NH, T, CAP, NS> {
+    let t = hist.len() - 1;
+    Estimate {
+        rollout: Rollout {
+            policy,
+            dynamics: &Bicycle::PAPER,
+        },
+        formula,
+        signals,
+        start: Start::Cached {
+            x: hist[t],
+            state: s,
+        },
+        history: hist,
+        w,
+        steps: T - t,
+        mode,
+    }
+}
 
 /// Tolerances, `|analytic − fd| ≤ ATOL + RTOL · |fd|`, for f32 evaluations differenced at `H`.
 const H: f32 = 2e-3;
@@ -69,22 +99,7 @@ fn head_gradient_with(mode: Mode, t: usize, skip_kinks: bool, bias: Option<[f32;
     let signals = signals();
     let formula = formula();
     let dist = disturbances(5);
-    let est = Estimate {
-        rollout: Rollout {
-            policy: &policy,
-            dynamics: &Bicycle::PAPER,
-        },
-        formula: &formula,
-        signals: &signals,
-        start: Start::Cached {
-            x: hist[t],
-            state: &s,
-        },
-        history: &hist,
-        w: &dist,
-        steps: T - t,
-        mode,
-    };
+    let est = after_history(&policy, &formula, &signals, &hist, &s, &dist, mode);
     let mut buf = Box::new(Buf::new());
     let mut grad = DenseParams::zeros();
     let rho = est
@@ -147,22 +162,7 @@ fn full_and_recompute_tapes_give_identical_gradients() {
     let formula = formula();
     let dist = disturbances(9);
     for mode in [Mode::Exact, Mode::Smooth { beta: 3.0 }] {
-        let est = Estimate {
-            rollout: Rollout {
-                policy: &policy,
-                dynamics: &Bicycle::PAPER,
-            },
-            formula: &formula,
-            signals: &signals,
-            start: Start::Cached {
-                x: hist[2],
-                state: &s,
-            },
-            history: &hist,
-            w: &dist,
-            steps: T - 2,
-            mode,
-        };
+        let est = after_history(&policy, &formula, &signals, &hist, &s, &dist, mode);
         let mut buf = Box::new(Buf::new());
         let mut gates = Box::new(GateTape::<NH, T>::new());
         let (mut g1, mut g2) = (DenseParams::zeros(), DenseParams::zeros());
@@ -556,22 +556,15 @@ fn lock_step_estimates_and_adaptation_change_no_bit() {
     let formula = formula();
     let dist = nine_samples();
     for m in [4, 8, 9] {
-        let est = Estimate {
-            rollout: Rollout {
-                policy: &policy,
-                dynamics: &Bicycle::PAPER,
-            },
-            formula: &formula,
-            signals: &signals,
-            start: Start::Cached {
-                x: hist[1],
-                state: &s,
-            },
-            history: &hist,
-            w: &dist[..m],
-            steps: T - 1,
-            mode: Mode::Exact,
-        };
+        let est = after_history(
+            &policy,
+            &formula,
+            &signals,
+            &hist,
+            &s,
+            &dist[..m],
+            Mode::Exact,
+        );
         let mut one = Box::new(Buf::new());
         let mut many = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 9, 9>::new());
         let mut eight = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 8, 0>::new());
