@@ -11,6 +11,7 @@
 //! last good one and the optimiser state is cleared.
 
 use crate::dynamics::Dynamics;
+use crate::nn::kernel::LOCK_STEP;
 use crate::nn::{Dense, DenseParams, ParamSet};
 use crate::optim::{OptimError, Optimizer};
 use crate::robustness::{RobustnessError, TrajectoryBuffers, robustness, robustness_grad};
@@ -300,7 +301,6 @@ impl<
         head: Dense<'_, NH, NU>,
         buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
     ) -> Result<f32, AdaptError> {
-        const LOCK_STEP: usize = 2;
         self.check()?;
         let k = self.steps;
         let mut sum = 0.0f32;

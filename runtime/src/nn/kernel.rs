@@ -17,21 +17,63 @@ pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     }
 }
 
-/// Outputs kept in registers per block of [`gemv_acc`]: 16 for the host's vector units, 8 on
-/// 32-bit Arm, whose FPU has 32 single registers — 16 accumulators plus 16 weights and the
-/// input do not fit and spill (measured under QEMU: 3.8 instructions per multiply-add at 16).
-/// The block size changes no bits: each output's sum keeps its order.
-#[cfg(not(target_arch = "arm"))]
-const BLOCK: usize = 16;
-/// Outputs kept in registers per block of [`gemv_acc`] (see the other definition).
-#[cfg(target_arch = "arm")]
-const BLOCK: usize = 8;
+/// Block sizes for the vector unit the build targets. None of them changes a bit: they only
+/// group outputs (or rows) that are computed in the same order either way. Host builds target
+/// the CPU that builds them (the workspace's `.cargo/config.toml`), so a host with AVX-512
+/// gets wide blocks and one with SSE2 only the narrow ones. Figures are rollout + ρ and the
+/// worst-case TF*-3 step at NH = 128 (`cargo bench -p tfstl --bench controller`).
+mod tune {
+    /// AVX-512 (32 registers of 16 lanes). Measured on AMD EPYC (Zen 5): [`BLOCK`] 128 against
+    /// 64 and 16: 186 against 216 and 570 µs at M = 1; [`T_ROWS`] 8 against 4 and 16; four
+    /// samples in lock step against two: 0.49 against 0.55 ms at M = 4.
+    #[cfg(target_feature = "avx512f")]
+    pub const BLOCK: usize = 128;
+    #[cfg(target_feature = "avx512f")]
+    pub const MANY_BLOCK: usize = 64;
+    #[cfg(target_feature = "avx512f")]
+    pub const T_ROWS: usize = 8;
+    #[cfg(target_feature = "avx512f")]
+    pub const LOCK_STEP: usize = 4;
+
+    /// AVX2 (16 registers of 8 lanes). Measured on the same Zen 5 built for `x86-64-v3`:
+    /// 214 µs at M = 1; [`T_ROWS`] 8 against 4: 0.41 against 0.67 ms for a full-tape
+    /// backward rollout at M = 1.
+    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
+    pub const BLOCK: usize = 64;
+    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
+    pub const MANY_BLOCK: usize = 32;
+    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
+    pub const T_ROWS: usize = 8;
+    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
+    pub const LOCK_STEP: usize = 2;
+
+    /// Anything else: SSE2 on x86-64 (16 registers of 4 lanes; measured on Zen 1: [`BLOCK`] 16
+    /// against 24 and 32, [`MANY_BLOCK`] 16 against 8, two samples in lock step against four)
+    /// and 32-bit Arm, whose FPU has 32 single registers: 8 outputs per block there, since 16
+    /// accumulators plus 16 weights and the input spill (3.8 instructions per multiply-add
+    /// under QEMU at 16).
+    #[cfg(not(target_feature = "avx2"))]
+    pub const BLOCK: usize = if cfg!(target_arch = "arm") { 8 } else { 16 };
+    #[cfg(not(target_feature = "avx2"))]
+    pub const MANY_BLOCK: usize = 16;
+    #[cfg(not(target_feature = "avx2"))]
+    pub const T_ROWS: usize = 4;
+    #[cfg(not(target_feature = "avx2"))]
+    pub const LOCK_STEP: usize = 2;
+}
+
+use tune::{BLOCK, MANY_BLOCK, T_ROWS};
+
+/// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
+/// for each: four with AVX-512, else two (four tapes crowded the weights out of a 512 KiB L2).
+pub const LOCK_STEP: usize = tune::LOCK_STEP;
 
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///
 /// `w` is input-major: row `i` holds the weights from input `i` to every output. Outputs are
-/// processed in blocks of 16 held in registers across all inputs (each output's sum is still
-/// `((y + w₀x₀) + w₁x₁) + …`, so blocking changes no bits).
+/// processed in blocks (8 on Arm, 16 to 128 on the host by its vector unit) held in registers
+/// across all inputs (each output's sum is still `((y + w₀x₀) + w₁x₁) + …`, so blocking
+/// changes no bits).
 #[inline]
 pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     debug_assert_eq!(w.len(), x.len() * y.len());
@@ -57,11 +99,6 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
         axpy(tail, xi, &row[t0..]);
     }
 }
-
-/// Outputs per block of [`gemv_acc_many`] (each block keeps `B · MANY_BLOCK` sums in
-/// registers: with the two inputs the estimates pass, 8 of the host's 16 vector registers;
-/// rollout + ρ at NH = 128, M = 4 took 1.85 ms with 16, 2.16 ms with 8).
-const MANY_BLOCK: usize = 16;
 
 /// [`gemv_acc`] for `B` input vectors in one pass over `w`: `ys[b][o] += Σ_i xs[b][i] ·
 /// w[i·n + o]`, each weight loaded once for all `B`. Every output's sum is [`gemv_acc`]'s,
@@ -118,15 +155,16 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
 ///
 /// Rows are taken several per pass over `dy`, sharing its loads, with each row's [`LANES`]
 /// partial sums as independent chains of adds: two on 32-bit Arm ([`gemv_t_pairs`]: −6 %
-/// instructions in a backward rollout under QEMU; four spill the FPU registers), four on the
-/// host ([`gemv_t_rows`]: eight chains keep its adders busy; a full-tape backward rollout at
-/// NH = 128 went from ≈ 0.71 to ≈ 0.49 ms). The bits are the same either way.
+/// instructions in a backward rollout under QEMU; four spill the FPU registers), four or
+/// eight on the host ([`gemv_t_rows`]; with AVX-512 a full-tape backward rollout at
+/// NH = 128, M = 1 took 0.37 ms with eight, 0.50 ms with sixteen). The bits are the same
+/// either way.
 #[inline]
 pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
     if cfg!(target_arch = "arm") {
         gemv_t_pairs(dx, w, dy);
     } else {
-        gemv_t_rows::<4>(dx, w, dy);
+        gemv_t_rows::<T_ROWS>(dx, w, dy);
     }
 }
 
@@ -221,19 +259,26 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     r
 }
 
-/// `[dot(rows[0], b), …]`, bit for bit, with one pass over `b` (rows shorter than `b` count
-/// as zero-padded).
+/// `[dot(rows[0], b), …]`, bit for bit, with one pass over `b`. Every row must be as long as
+/// `b`, as [`gemv_t_rows`] passes them (otherwise each row is a separate [`dot`]).
 #[inline]
 fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
     let (cb, rb) = b.as_chunks::<LANES>();
-    let mut chunks = rows.map(|r| r.as_chunks::<LANES>().0.iter());
+    let n = cb.len();
+    // Each row cut to `b`'s full chunks, so the loop below needs no check per row.
+    let chunks: [&[[f32; LANES]]; R] = rows.map(|r| {
+        let c = r.as_chunks::<LANES>().0;
+        c.get(..n).unwrap_or(c)
+    });
+    if chunks.iter().any(|c| c.len() != n) {
+        return rows.map(|r| dot(r, b));
+    }
     let mut s = [[0.0f32; LANES]; R];
-    for xb in cb {
-        for (sr, it) in s.iter_mut().zip(chunks.iter_mut()) {
-            if let Some(x) = it.next() {
-                for l in 0..LANES {
-                    sr[l] += x[l] * xb[l];
-                }
+    for (k, xb) in cb.iter().enumerate() {
+        for (sr, c) in s.iter_mut().zip(&chunks) {
+            let x = &c[k];
+            for l in 0..LANES {
+                sr[l] += x[l] * xb[l];
             }
         }
     }
