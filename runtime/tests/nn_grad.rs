@@ -374,10 +374,10 @@ proptest! {
     }
 
     /// `gemv_acc_many` gives each of its three inputs the bits of `gemv_acc` (output counts
-    /// below, at and beyond its blocks of 8).
+    /// below, at and beyond its blocks of 16 to 64, input counts beyond its 32-row passes).
     #[test]
     fn gemv_acc_many_is_gemv_acc_per_input(
-        (w, x, y) in (0usize..20, 1usize..40).prop_flat_map(|(ni, no)| (
+        (w, x, y) in (0usize..70, 1usize..140).prop_flat_map(|(ni, no)| (
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(prop::collection::vec(-10.0f32..10.0, ni), 3),
             prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
@@ -395,10 +395,10 @@ proptest! {
     }
 
     /// `gemv_t` is, output by output, bit-equal to `dot` of the weight row with `dy`
-    /// (input counts around the groups of 2, 3 and 4 rows per pass).
+    /// (input counts around the groups of 2, 3, 4 and 8 rows per pass).
     #[test]
     fn gemv_t_is_a_dot_per_row(
-        (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
+        (ni, no, w, dy) in (0usize..20, 0usize..40).prop_flat_map(|(ni, no)| (
             Just(ni), Just(no),
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(-10.0f32..10.0, no),
@@ -406,8 +406,9 @@ proptest! {
     ) {
         let mut got = vec![f32::NAN; ni];
         gemv_t(&mut got, &w, &dy);
-        let mut grouped = [(); 5].map(|_| vec![f32::NAN; ni]);
+        let mut grouped = [(); 6].map(|_| vec![f32::NAN; ni]);
         gemv_t_pairs(&mut grouped[4], &w, &dy);
+        gemv_t_rows::<8>(&mut grouped[5], &w, &dy);
         gemv_t_rows::<1>(&mut grouped[0], &w, &dy);
         gemv_t_rows::<2>(&mut grouped[1], &w, &dy);
         gemv_t_rows::<3>(&mut grouped[2], &w, &dy);

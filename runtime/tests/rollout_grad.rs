@@ -549,6 +549,7 @@ fn lock_step_rollouts_are_the_single_ones() {
 #[test]
 fn lock_step_estimates_and_adaptation_change_no_bit() {
     use tfstl::adapt::{AdaptConfig, HeadState, adapt};
+    use tfstl::optim::{Optimizer, Sgd};
     let w = Weights::random(5);
     let policy = w.policy();
     let (hist, s) = history(&w, 1);
@@ -577,25 +578,39 @@ fn lock_step_estimates_and_adaptation_change_no_bit() {
             r1.to_bits(),
             est.value(w.head.view(), &mut eight).unwrap().to_bits()
         );
-        let cfg = AdaptConfig {
-            samples: m as u16,
-            max_steps: 3,
-            ..Default::default()
-        };
-        let mut heads = Vec::new();
-        for run in 0..3 {
-            let mut head = Box::new(HeadState::<NH, NU>::new());
-            head.reset(w.head.view());
-            let r = match run {
-                0 => adapt(&cfg, &est, &mut head, &mut one),
-                1 => adapt(&cfg, &est, &mut head, &mut many),
-                _ => adapt(&cfg, &est, &mut head, &mut eight),
+        // Adam's first steps are ≈ lr · sign(g), blind to a gradient's last bits; SGD's step
+        // carries every bit of the gradient into the head.
+        for optimizer in [
+            AdaptConfig::default().optimizer,
+            Optimizer::Sgd(Sgd {
+                lr: 0.01,
+                ..Default::default()
+            }),
+        ] {
+            let cfg = AdaptConfig {
+                samples: m as u16,
+                max_steps: 3,
+                optimizer,
+                ..Default::default()
+            };
+            let mut heads = Vec::new();
+            for run in 0..3 {
+                let mut head = Box::new(HeadState::<NH, NU>::new());
+                head.reset(w.head.view());
+                let r = match run {
+                    0 => adapt(&cfg, &est, &mut head, &mut one),
+                    1 => adapt(&cfg, &est, &mut head, &mut many),
+                    _ => adapt(&cfg, &est, &mut head, &mut eight),
+                }
+                .unwrap();
+                assert!(r.steps > 0, "a case that adapts: {r:?}");
+                heads.push((r.rho_after.to_bits(), r.steps, bits(&head.head)));
             }
-            .unwrap();
-            assert!(r.steps > 0, "a case that adapts: {r:?}");
-            heads.push((r.rho_after.to_bits(), r.steps, bits(&head.head)));
+            assert_eq!(
+                heads[0], heads[1],
+                "{m} samples, 9 tapes with gates, {optimizer:?}"
+            );
+            assert_eq!(heads[0], heads[2], "{m} samples, 8 tapes, {optimizer:?}");
         }
-        assert_eq!(heads[0], heads[1], "{m} samples, 9 tapes with gates");
-        assert_eq!(heads[0], heads[2], "{m} samples, 8 tapes");
     }
 }

@@ -100,6 +100,10 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     }
 }
 
+/// Input rows per pass of [`gemv_acc_many`]: their `B` inputs are gathered once for all blocks
+/// of outputs, so the inner loop loads no input through a bound check.
+const MANY_ROWS: usize = 32;
+
 /// [`gemv_acc`] for `B` input vectors in one pass over `w`: `ys[b][o] += Σ_i xs[b][i] ·
 /// w[i·n + o]`, each weight loaded once for all `B`. Every output's sum is [`gemv_acc`]'s,
 /// bit for bit (the same order over `i`; only the outputs are grouped differently).
@@ -112,28 +116,36 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
         return;
     }
     let nb = n / MANY_BLOCK;
-    for b in 0..nb {
-        let cols = b * MANY_BLOCK..(b + 1) * MANY_BLOCK;
-        let mut acc = [[0.0f32; MANY_BLOCK]; B];
-        for (a, y) in acc.iter_mut().zip(ys.iter()) {
-            if let Some(yb) = y.get(cols.clone()) {
-                a.copy_from_slice(yb);
+    for (c, wc) in w.chunks(n * MANY_ROWS).enumerate() {
+        // The inputs of these rows, gathered once for every block (zero past a short input).
+        let mut xt = [[0.0f32; B]; MANY_ROWS];
+        for (r, xr) in xt.iter_mut().enumerate() {
+            for (v, x) in xr.iter_mut().zip(xs) {
+                *v = x.get(c * MANY_ROWS + r).copied().unwrap_or(0.0);
             }
         }
-        for (i, row) in w.chunks_exact(n).enumerate() {
-            let Some(wb) = row.get(cols.clone()) else {
-                continue;
-            };
-            for (a, x) in acc.iter_mut().zip(xs) {
-                let xi = x.get(i).copied().unwrap_or(0.0);
-                for k in 0..MANY_BLOCK {
-                    a[k] += wb[k] * xi;
+        for b in 0..nb {
+            let cols = b * MANY_BLOCK..(b + 1) * MANY_BLOCK;
+            let mut acc = [[0.0f32; MANY_BLOCK]; B];
+            for (a, y) in acc.iter_mut().zip(ys.iter()) {
+                if let Some(yb) = y.get(cols.clone()) {
+                    a.copy_from_slice(yb);
                 }
             }
-        }
-        for (a, y) in acc.iter().zip(ys.iter_mut()) {
-            if let Some(yb) = y.get_mut(cols.clone()) {
-                yb.copy_from_slice(a);
+            for (row, xr) in wc.chunks_exact(n).zip(&xt) {
+                let Some(wb) = row.get(cols.clone()) else {
+                    continue;
+                };
+                for (a, &xi) in acc.iter_mut().zip(xr) {
+                    for k in 0..MANY_BLOCK {
+                        a[k] += wb[k] * xi;
+                    }
+                }
+            }
+            for (a, y) in acc.iter().zip(ys.iter_mut()) {
+                if let Some(yb) = y.get_mut(cols.clone()) {
+                    yb.copy_from_slice(a);
+                }
             }
         }
     }
