@@ -287,9 +287,9 @@ impl<
     }
 
     /// E\[ρ\] with head `head`. Sample `i` is rolled out on tape `i % MT`, so the last
-    /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥ 2`, two
-    /// samples at a time in lock step ([`Rollout::forward_many`], the same bits; four were
-    /// slower on the host at NH = 128, their tapes crowding the weights out of the cache).
+    /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥`
+    /// [`LOCK_STEP`] (four with AVX-512, else two), that many samples at a time in lock step
+    /// ([`Rollout::forward_many`], the same bits).
     pub fn value<
         const N: usize,
         const S: usize,

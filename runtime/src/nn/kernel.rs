@@ -25,7 +25,9 @@ pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
 mod tune {
     /// AVX-512 (32 registers of 16 lanes). Measured on AMD EPYC (Zen 5): [`BLOCK`] 128 against
     /// 64 and 16: 186 against 216 and 570 µs at M = 1; [`T_ROWS`] 8 against 4 and 16; four
-    /// samples in lock step against two: 0.49 against 0.55 ms at M = 4.
+    /// samples in lock step against two: 0.49 against 0.55 ms at M = 4; with four,
+    /// [`MANY_BLOCK`] 64 against 16 and 32: 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a
+    /// code-generation cliff, as do eight samples at once).
     #[cfg(target_feature = "avx512f")]
     pub const BLOCK: usize = 128;
     #[cfg(target_feature = "avx512f")]
