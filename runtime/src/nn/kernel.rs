@@ -17,58 +17,48 @@ pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
     }
 }
 
-/// Block sizes for the vector unit the build targets. None of them changes a bit: they only
-/// group outputs (or rows) that are computed in the same order either way. Host builds target
-/// the CPU that builds them (the workspace's `.cargo/config.toml`), so a host with AVX-512
-/// gets wide blocks and one with SSE2 only the narrow ones. Figures are rollout + ρ and the
-/// worst-case TF*-3 step at NH = 128 (`cargo bench -p tfstl --bench controller`).
-mod tune {
-    /// AVX-512 (32 registers of 16 lanes). Measured on AMD EPYC (Zen 5): [`BLOCK`] 128 against
-    /// 64 and 16: 186 against 216 and 570 µs at M = 1; [`T_ROWS`] 8 against 4 and 16; four
-    /// samples in lock step against two: 0.49 against 0.55 ms at M = 4; with four,
-    /// [`MANY_BLOCK`] 64 against 16 and 32: 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a
-    /// code-generation cliff, as do eight samples at once).
-    #[cfg(target_feature = "avx512f")]
-    pub const BLOCK: usize = 128;
-    #[cfg(target_feature = "avx512f")]
-    pub const MANY_BLOCK: usize = 64;
-    #[cfg(target_feature = "avx512f")]
-    pub const T_ROWS: usize = 8;
-    #[cfg(target_feature = "avx512f")]
-    pub const LOCK_STEP: usize = 4;
+// Block sizes for the vector unit the build targets: AVX-512 (32 registers of 16 lanes), AVX2
+// (16 of 8), else SSE2 on x86-64 (16 of 4) or 32-bit Arm (32 single registers). None of them
+// changes a bit: they only group outputs (or rows) whose sums keep their order either way. Host
+// builds target the CPU that builds them (the workspace's `.cargo/config.toml`). Figures are
+// rollout + ρ, the full-tape backward and the worst-case TF*-3 step at NH = 128 (`cargo bench
+// -p tfstl --bench controller`), AVX-512 and AVX2 on AMD EPYC (Zen 5, the AVX2 build for
+// `x86-64-v3`), SSE2 on Zen 1, Arm under QEMU.
+const AVX512: bool = cfg!(target_feature = "avx512f");
+const AVX2: bool = cfg!(target_feature = "avx2");
 
-    /// AVX2 (16 registers of 8 lanes). Measured on the same Zen 5 built for `x86-64-v3`:
-    /// 214 µs at M = 1; [`T_ROWS`] 8 against 4: 0.41 against 0.67 ms for a full-tape
-    /// backward rollout at M = 1.
-    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
-    pub const BLOCK: usize = 64;
-    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
-    pub const MANY_BLOCK: usize = 32;
-    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
-    pub const T_ROWS: usize = 8;
-    #[cfg(all(target_feature = "avx2", not(target_feature = "avx512f")))]
-    pub const LOCK_STEP: usize = 2;
+/// Outputs per block of [`gemv_acc`]. AVX-512: 128 against 64 and 16, 186 against 216 and
+/// 570 µs at M = 1; AVX2: 64 (214 µs); SSE2: 16 against 24 and 32; Arm: 8, since 16
+/// accumulators plus 16 weights and the input spill (3.8 instructions per multiply-add at 16).
+const BLOCK: usize = if AVX512 {
+    128
+} else if AVX2 {
+    64
+} else if cfg!(target_arch = "arm") {
+    8
+} else {
+    16
+};
 
-    /// Anything else: SSE2 on x86-64 (16 registers of 4 lanes; measured on Zen 1: [`BLOCK`] 16
-    /// against 24 and 32, [`MANY_BLOCK`] 16 against 8, two samples in lock step against four)
-    /// and 32-bit Arm, whose FPU has 32 single registers: 8 outputs per block there, since 16
-    /// accumulators plus 16 weights and the input spill (3.8 instructions per multiply-add
-    /// under QEMU at 16).
-    #[cfg(not(target_feature = "avx2"))]
-    pub const BLOCK: usize = if cfg!(target_arch = "arm") { 8 } else { 16 };
-    #[cfg(not(target_feature = "avx2"))]
-    pub const MANY_BLOCK: usize = 16;
-    #[cfg(not(target_feature = "avx2"))]
-    pub const T_ROWS: usize = 4;
-    #[cfg(not(target_feature = "avx2"))]
-    pub const LOCK_STEP: usize = 2;
-}
+/// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
+/// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
+/// eight samples at once); SSE2 with two: 16 against 8.
+const MANY_BLOCK: usize = if AVX512 {
+    64
+} else if AVX2 {
+    32
+} else {
+    16
+};
 
-use tune::{BLOCK, MANY_BLOCK, T_ROWS};
+/// Rows per pass of [`gemv_t_rows`] in [`gemv_t`] on the host: 8 with AVX-512 (against 4 and
+/// 16) and AVX2 (full-tape backward at M = 1: 0.41 against 0.67 ms with 4), else 4.
+const T_ROWS: usize = if AVX2 { 8 } else { 4 };
 
 /// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
-/// for each: four with AVX-512, else two (four tapes crowded the weights out of a 512 KiB L2).
-pub const LOCK_STEP: usize = tune::LOCK_STEP;
+/// for each: four with AVX-512 (0.49 against 0.55 ms for two at M = 4), else two (four tapes
+/// crowded the weights out of a 512 KiB L2 on Zen 1).
+pub const LOCK_STEP: usize = if AVX512 { 4 } else { 2 };
 
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///
