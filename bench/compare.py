@@ -21,6 +21,7 @@ ROWS = [
     ("rollout + robustness", "rollout_rho", "rollout_rho", True),
     ("rollout + backward (recompute tape)", "rollout_grad_recompute", "rollout_grad", True),
     ("rollout + backward (full tape)", "rollout_grad_full", "rollout_grad", True),
+    ("rollout + backward, a tape and a gate tape per sample", "rollout_grad_tapes", "rollout_grad", True),
     ("TF*-3 step, worst case (3 steps)", "tfstar3_step", "tfstar3_step", True),
     ("TF*-3 step, worst case, a tape per sample", "tfstar3_step_tapes", "tfstar3_step", True),
     ("TF step", "tf_step", "tf_step", False),

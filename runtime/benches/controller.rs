@@ -5,7 +5,9 @@
 //!
 //! - `rollout_rho`: `Estimate::value` — M full-horizon rollouts from t = 0 plus robustness;
 //! - `rollout_grad_recompute` / `rollout_grad_full`: `Estimate::value_and_grad` (rollouts,
-//!   robustness gradient, BPTT to the head) with the recompute and the full gate tape;
+//!   robustness gradient, BPTT to the head) with one tape, recomputing the gates or with a
+//!   gate tape; `rollout_grad_tapes`: the same with a tape and a gate tape per sample (the
+//!   host's buffers: the rollouts run in lock step first);
 //! - `tfstar3_step`: `Controller::step` at t = 0 with `Strategy::TfStar(3)`, a worst case (the
 //!   setup asserts that all three optimiser steps were taken: random weights never satisfy the
 //!   spec, and three Adam steps at lr 1e-3 cannot change that);
@@ -49,6 +51,9 @@ const SEED: u64 = 0x7F57_1000;
 type Buf<const NH: usize> = AdaptBuffers<NX, NU, NH, T, N, NS, CAP>;
 /// A tape per sample: estimates roll four samples out in lock step.
 type BufTapes<const NH: usize> = AdaptBuffers<NX, NU, NH, T, N, NS, CAP, 0, N, MCAP, 0>;
+/// A tape and a gate tape per sample (the host's buffers): a gradient rolls its samples out in
+/// lock step first, and no backward pass recomputes gates.
+type BufGates<const NH: usize> = AdaptBuffers<NX, NU, NH, T, N, NS, CAP, 0, N, MCAP, MCAP>;
 type State<const NH: usize> = ControllerState<NX, NU, NH, T, N, MCAP, NS, CAP>;
 /// A tape and a gate tape per sample: no forward pass for a gradient, no recomputed gates.
 type StateTapes<const NH: usize> =
@@ -265,6 +270,21 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
                 .value_and_grad(self.s.head.view(), &mut buf, None, &mut grad)
                 .expect("gradient");
             assert_eq!(rho.to_bits(), rho_g.to_bits());
+            let mut grad_tapes = DenseParams::zeros();
+            let mut gates = Box::new(BufGates::<NH>::new());
+            let rho_gt = est
+                .value_and_grad(self.s.head.view(), &mut gates, None, &mut grad_tapes)
+                .expect("gradient");
+            assert!(
+                rho_gt.to_bits() == rho.to_bits()
+                    && (0..2).all(|i| {
+                        let bits = |g: &DenseParams<NH, NU>| {
+                            g.tensor(i).iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+                        };
+                        bits(&grad) == bits(&grad_tapes)
+                    }),
+                "a tape per sample changes no bit of the gradient"
+            );
             let norm: f64 = (0..2)
                 .flat_map(|i| grad.tensor(i).iter())
                 .map(|&g| g as f64 * g as f64)
@@ -321,6 +341,28 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
                     let gt = full.then_some(&mut *gates);
                     let rho =
                         est.value_and_grad(black_box(self.s.head.view()), &mut buf, gt, &mut grad);
+                    black_box(&*grad);
+                    rho
+                })
+            });
+        }
+    }
+
+    /// `rollout_grad` with the host's buffers (a tape and a gate tape per sample).
+    fn rollout_grad_tapes(&self, g: &mut BenchmarkGroup<'_, WallTime>) {
+        let mut buf = Box::new(BufGates::<NH>::new());
+        let mut grad = Box::new(DenseParams::<NH, NU>::zeros());
+        for m in MS {
+            let est = self.estimate(m);
+            g.bench_function(format!("nh{NH}_m{m}"), |b| {
+                b.iter(|| {
+                    grad.zero();
+                    let rho = est.value_and_grad(
+                        black_box(self.s.head.view()),
+                        &mut buf,
+                        None,
+                        &mut grad,
+                    );
                     black_box(&*grad);
                     rho
                 })
@@ -408,6 +450,10 @@ fn benches(c: &mut Criterion) {
         c128.rollout_grad(&mut g, full);
         g.finish();
     }
+    let mut g = c.benchmark_group("rollout_grad_tapes");
+    c32.rollout_grad_tapes(&mut g);
+    c128.rollout_grad_tapes(&mut g);
+    g.finish();
     let mut g = c.benchmark_group("tfstar3_step");
     g.sample_size(50);
     c32.tfstar3_step(&mut g, &mut Box::new(State::<32>::new()));

@@ -286,6 +286,58 @@ impl<
         self.rollout.forward(head, self.start, w, None, tape, gates)
     }
 
+    /// Rolls sample `i` out on tape `i % MT` (and its gate tape), or with `MT ≥`
+    /// [`LOCK_STEP`] that many samples from `i` on in lock step ([`Rollout::forward_many`],
+    /// the same bits) when they and their tapes are there; returns how many it rolled out.
+    fn roll_from<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+    >(
+        &self,
+        head: Dense<'_, NH, NU>,
+        i: usize,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+    ) -> Result<usize, AdaptError> {
+        let slot = i % MT;
+        // `LOCK_STEP` samples and tapes from `slot` on (with one tape, never: this folds away).
+        let group = if MT >= LOCK_STEP {
+            self.w
+                .get(i..)
+                .and_then(|w| w.first_chunk::<LOCK_STEP>())
+                .zip(
+                    buf.tapes
+                        .get_mut(slot..)
+                        .and_then(|t| t.first_chunk_mut::<LOCK_STEP>()),
+                )
+        } else {
+            None
+        };
+        match group {
+            Some((ws, tapes)) => {
+                let gates = buf
+                    .gates
+                    .get_mut(slot..)
+                    .and_then(|g| g.first_chunk_mut::<LOCK_STEP>())
+                    .map(|g| g.each_mut());
+                self.rollout.forward_many(
+                    head,
+                    self.start,
+                    ws.each_ref().map(|w| &w[..self.steps]),
+                    tapes.each_mut(),
+                    gates,
+                )?;
+                Ok(LOCK_STEP)
+            }
+            None => {
+                self.roll(head, i, &mut buf.tapes[slot], buf.gates.get_mut(slot))?;
+                Ok(1)
+            }
+        }
+    }
+
     /// E\[ρ\] with head `head`. Sample `i` is rolled out on tape `i % MT`, so the last
     /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥`
     /// [`LOCK_STEP`] (four with AVX-512, else two), that many samples at a time in lock step
@@ -302,45 +354,11 @@ impl<
         buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
     ) -> Result<f32, AdaptError> {
         self.check()?;
-        let k = self.steps;
         let mut sum = 0.0f32;
         let mut i = 0;
         while i < self.w.len() {
             let slot = i % MT;
-            // Two samples and two tapes from `slot` on (with one tape, never: this folds away).
-            let pair = if MT >= LOCK_STEP {
-                self.w
-                    .get(i..)
-                    .and_then(|w| w.first_chunk::<LOCK_STEP>())
-                    .zip(
-                        buf.tapes
-                            .get_mut(slot..)
-                            .and_then(|t| t.first_chunk_mut::<LOCK_STEP>()),
-                    )
-            } else {
-                None
-            };
-            let n = match pair {
-                Some((ws, tapes)) => {
-                    let gates = buf
-                        .gates
-                        .get_mut(slot..)
-                        .and_then(|g| g.first_chunk_mut::<LOCK_STEP>())
-                        .map(|g| g.each_mut());
-                    self.rollout.forward_many(
-                        head,
-                        self.start,
-                        ws.each_ref().map(|w| &w[..k]),
-                        tapes.each_mut(),
-                        gates,
-                    )?;
-                    LOCK_STEP
-                }
-                None => {
-                    self.roll(head, i, &mut buf.tapes[slot], buf.gates.get_mut(slot))?;
-                    1
-                }
-            };
+            let n = self.roll_from(head, i, buf)?;
             for j in slot..slot + n {
                 sum += robustness(
                     self.formula,
@@ -358,7 +376,10 @@ impl<
 
     /// E\[ρ\] with head `head`, and ∂E\[ρ\]/∂head accumulated into `grad`. With `gates` the
     /// full tape mode is used (as it is with buffers that have gate tapes), otherwise gates are
-    /// recomputed; both give the same bits.
+    /// recomputed; both give the same bits. With a tape per sample (`MT ≥ M`, `MT ≥`
+    /// [`LOCK_STEP`]) and no `gates`, the rollouts run [`LOCK_STEP`] at a time in lock step as
+    /// in [`Estimate::value`], each group just before its first backward pass (the same bits
+    /// again).
     pub fn value_and_grad<
         const N: usize,
         const S: usize,
@@ -405,16 +426,38 @@ impl<
         } else {
             m
         };
+        // A tape and a gate tape per sample: backward passes in lock step too.
+        if gates.is_none() && G == MT && S == 0 && MT >= LOCK_STEP && MT >= m {
+            return self.grad_lock_step(head, buf, grad, held);
+        }
+        // Lock step: every sample on tape `i`, rolled out with its group of `LOCK_STEP` (from
+        // `rolled` on, and the last sample's group from `group0` on, first).
+        let lock = !held && gates.is_none() && MT >= LOCK_STEP && MT >= m;
+        let group0 = if lock { last - last % LOCK_STEP } else { m };
+        let mut rolled = 0;
         let free = last % MT;
         let k = self.steps;
         let (mut sum, mut rho_last) = (0.0f32, 0.0f32);
         for i in core::iter::once(last).chain(0..last) {
-            let slot = if i >= first_held { i % MT } else { free };
-            let gt = match gates.as_deref_mut() {
-                Some(g) => Some(g),
-                None => buf.gates.get_mut(slot),
+            let slot = if lock || i >= first_held {
+                i % MT
+            } else {
+                free
             };
-            if i < first_held {
+            if lock {
+                if i == last {
+                    let mut j = group0;
+                    while j < m {
+                        j += self.roll_from(head, j, buf)?;
+                    }
+                } else if i >= rolled && i < group0 {
+                    rolled = i + self.roll_from(head, i, buf)?;
+                }
+            } else if i < first_held {
+                let gt = match gates.as_deref_mut() {
+                    Some(g) => Some(g),
+                    None => buf.gates.get_mut(slot),
+                };
                 self.roll(head, i, &mut buf.tapes[slot], gt)?;
             }
             let tape = &mut buf.tapes[slot];
@@ -453,6 +496,170 @@ impl<
             )?;
         }
         Ok((sum + rho_last) / m as f32)
+    }
+}
+
+impl<
+    D: Dynamics<NX, NU>,
+    const NX: usize,
+    const NU: usize,
+    const NH: usize,
+    const T: usize,
+    const CAP: usize,
+    const NS: usize,
+> Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>
+{
+    /// [`Estimate::value_and_grad_from`] with a tape and a gate tape per sample (`MT = G ≥ M`,
+    /// `MT ≥` [`LOCK_STEP`], no checkpoints): the samples go through their backward passes
+    /// [`LOCK_STEP`] at a time in lock step ([`Rollout::backward_many`]), each group rolled out
+    /// in lock step first unless `held`. The head terms are added afterwards in the order of
+    /// the one-at-a-time pass (the last sample, then the others in order), and the value is
+    /// summed in sample order, so every bit is the same.
+    #[inline(never)]
+    fn grad_lock_step<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+    >(
+        &self,
+        head: Dense<'_, NH, NU>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        grad: &mut DenseParams<NH, NU>,
+        held: bool,
+    ) -> Result<f32, AdaptError> {
+        let m = self.w.len();
+        let last = m - 1;
+        let scale = 1.0 / m as f32;
+        let mut rho = [0.0f32; MT];
+        // The last sample's group (full, or the samples after the last full group).
+        let group0 = last - last % LOCK_STEP;
+        let full_last = group0 + LOCK_STEP == m;
+        let mut du_last = [[[0.0f32; NU]; T]; LOCK_STEP];
+        if full_last {
+            self.group(head, buf, group0, held, &mut rho, &mut du_last)?;
+            self.rollout
+                .head_grad(head, &buf.tapes[last], &du_last[LOCK_STEP - 1], grad)?;
+        } else {
+            self.one(head, buf, last, held, scale, &mut rho, grad)?;
+        }
+        let mut du = [[[0.0f32; NU]; T]; LOCK_STEP];
+        for g in (0..group0).step_by(LOCK_STEP) {
+            self.group(head, buf, g, held, &mut rho, &mut du)?;
+            for (j, d) in du.iter().enumerate() {
+                self.rollout.head_grad(head, &buf.tapes[g + j], d, grad)?;
+            }
+        }
+        for i in group0..last {
+            if full_last {
+                let d = &du_last[i - group0];
+                self.rollout.head_grad(head, &buf.tapes[i], d, grad)?;
+            } else {
+                self.one(head, buf, i, held, scale, &mut rho, grad)?;
+            }
+        }
+        let mut sum = 0.0f32;
+        for r in &rho[..last] {
+            sum += r;
+        }
+        Ok((sum + rho[last]) / m as f32)
+    }
+
+    /// Samples `g .. g + LOCK_STEP` on their tapes: rolled out in lock step (unless `held`),
+    /// their robustness gradients, and one backward pass in lock step recording each one's
+    /// control adjoints in `du`.
+    fn group<const N: usize, const S: usize, const L: usize, const MT: usize, const G: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        g: usize,
+        held: bool,
+        rho: &mut [f32; MT],
+        du: &mut [[[f32; NU]; T]; LOCK_STEP],
+    ) -> Result<(), AdaptError> {
+        let k = self.steps;
+        let scale = 1.0 / self.w.len() as f32;
+        if !held && self.roll_from(head, g, buf)? != LOCK_STEP {
+            return Err(RolloutError::LengthMismatch.into());
+        }
+        let mut gx = [[[0.0f32; NX]; N]; LOCK_STEP];
+        for (j, gxj) in gx.iter_mut().enumerate() {
+            let gxj = gxj.get_mut(..k + 1).ok_or(RolloutError::TooManySteps)?;
+            rho[g + j] = robustness_grad(
+                self.formula,
+                self.signals,
+                self.history,
+                &buf.tapes[g + j].states()[1..],
+                self.mode,
+                scale,
+                &mut buf.traj,
+                gxj,
+            )?;
+        }
+        let (Some(tapes), Some(gates)) = (
+            buf.tapes
+                .get_mut(g..)
+                .and_then(|t| t.first_chunk_mut::<LOCK_STEP>()),
+            buf.gates
+                .get(g..)
+                .and_then(|t| t.first_chunk::<LOCK_STEP>()),
+        ) else {
+            return Err(RolloutError::LengthMismatch.into());
+        };
+        self.rollout.backward_many(
+            head,
+            tapes.each_mut(),
+            gates.each_ref(),
+            gx.each_mut().map(|x| &mut x[..k + 1]),
+            du.each_mut().map(|d| &mut d[..]),
+        )?;
+        Ok(())
+    }
+
+    /// Sample `i` alone on its tape: rolled out (unless `held`), its robustness gradient and
+    /// a backward pass adding its head terms into `grad`.
+    #[allow(clippy::too_many_arguments)]
+    fn one<const N: usize, const S: usize, const L: usize, const MT: usize, const G: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        i: usize,
+        held: bool,
+        scale: f32,
+        rho: &mut [f32; MT],
+        grad: &mut DenseParams<NH, NU>,
+    ) -> Result<(), AdaptError> {
+        let k = self.steps;
+        if !held {
+            self.roll(head, i, &mut buf.tapes[i], buf.gates.get_mut(i))?;
+        }
+        let tape = &mut buf.tapes[i];
+        let gx = &mut buf.gx[..k + 1];
+        gx.fill([0.0; NX]);
+        rho[i] = robustness_grad(
+            self.formula,
+            self.signals,
+            self.history,
+            &tape.states()[1..],
+            self.mode,
+            scale,
+            &mut buf.traj,
+            gx,
+        )?;
+        self.rollout.backward(
+            head,
+            tape,
+            buf.gates.get(i),
+            None,
+            gx,
+            None,
+            Grads {
+                head: Some(grad),
+                lstm: None,
+            },
+        )?;
+        Ok(())
     }
 }
 

@@ -132,14 +132,33 @@ impl<const NX: usize, const NU: usize, const NH: usize> Policy<'_, NX, NU, NH> {
         dh: &mut [f32; NH],
         grad: Option<&mut DenseParams<NH, NU>>,
     ) {
-        let dz: [f32; NU] = core::array::from_fn(|i| {
-            let half = 0.5 * (self.u_hi[i] - self.u_lo[i]);
-            du[i] * half * (1.0 - out.th[i] * out.th[i])
-        });
+        let dz = self.head_adjoint(out, du);
         let mut dhh = [0.0; NH];
         head.vjp(h, &dz, Some(&mut dhh), grad);
         for j in 0..NH {
             dh[j] += dhh[j];
         }
+    }
+
+    /// The head-gradient part of [`Policy::control_vjp`] alone (the same bits in `grad`).
+    #[inline]
+    pub fn control_grad(
+        &self,
+        head: Dense<'_, NH, NU>,
+        h: &[f32; NH],
+        out: &HeadOut<NU>,
+        du: &[f32; NU],
+        grad: &mut DenseParams<NH, NU>,
+    ) {
+        head.vjp(h, &self.head_adjoint(out, du), None, Some(grad));
+    }
+
+    /// The adjoint of the head's output from that of the control.
+    #[inline]
+    fn head_adjoint(&self, out: &HeadOut<NU>, du: &[f32; NU]) -> [f32; NU] {
+        core::array::from_fn(|i| {
+            let half = 0.5 * (self.u_hi[i] - self.u_lo[i]);
+            du[i] * half * (1.0 - out.th[i] * out.th[i])
+        })
     }
 }

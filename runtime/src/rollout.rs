@@ -507,6 +507,123 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         }
         Ok(if tape.prefix { d } else { LstmState::zeros() })
     }
+    /// [`Rollout::backward`] of `B` rollouts in lock step, in full mode (`gates[b]`: the gate
+    /// tape of `tapes[b]`'s forward pass), without a teacher or control adjoints: each step's
+    /// transposed products take the LSTM weights once for all `B` ([`crate::nn::Lstm::vjp_many`]).
+    /// Head gradients are not accumulated here: `du[b][k]` receives the adjoint of the commanded
+    /// control `u_k` that [`Policy::control_vjp`] takes, so a caller can add the head terms in
+    /// the order it needs. Every `gx[b]` gets the bits [`Rollout::backward`] gives it.
+    #[allow(clippy::type_complexity)]
+    pub fn backward_many<
+        const T: usize,
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const B: usize,
+    >(
+        &self,
+        head: Dense<'_, NH, NU>,
+        mut tapes: [&mut Tape<NX, NU, NH, T, N, S, L>; B],
+        gates: [&GateTape<NH, T>; B],
+        mut gx: [&mut [[f32; NX]]; B],
+        du: [&mut [[f32; NU]]; B],
+    ) -> Result<(), RolloutError> {
+        let steps = tapes.first().map_or(0, |t| t.steps);
+        let prefix = tapes.first().is_some_and(|t| t.prefix);
+        if tapes.iter().any(|t| t.steps != steps || t.prefix != prefix)
+            || gx.iter().any(|g| g.len() != steps + 1)
+            || du.iter().any(|d| d.len() < steps)
+        {
+            return Err(RolloutError::LengthMismatch);
+        }
+        for g in gx.iter_mut() {
+            g[0] = [0.0; NX];
+        }
+        let lstm = self.policy.lstm;
+        let mut d = [LstmState::<NH>::zeros(); B];
+        let mut dz: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
+        let mut regates: Gates<NH> = [[0.0; NH]; 4];
+        for k in (0..steps).rev() {
+            let lstm_step = k > 0 || prefix;
+            for tape in tapes.iter_mut() {
+                self.hold(tape, None, if lstm_step { k } else { k + 1 }, &mut regates);
+            }
+            let view: [&Tape<NX, NU, NH, T, N, S, L>; B] = tapes.each_ref().map(|t| &**t);
+            let mut dsrc_total = [[0.0f32; NX]; B];
+            for b in 0..B {
+                let tape = view[b];
+                let Some(cur) = tape.state_ref(k + 1) else {
+                    return Err(RolloutError::LengthMismatch);
+                };
+                let src = tape.x[k];
+                let ua = self.dynamics.actuate(&tape.head[k].u, &tape.w[k]);
+                let (dsrc, dua) = self.dynamics.step_vjp(&src, &ua, &gx[b][k + 1]);
+                let dub = self.dynamics.actuate_vjp(&tape.head[k].u, &tape.w[k], &dua);
+                du[b][k] = dub;
+                self.policy
+                    .control_vjp(head, &cur.h, &tape.head[k], &dub, &mut d[b].h, None);
+                dsrc_total[b] = dsrc;
+            }
+            if lstm_step {
+                let zero = LstmState::<NH>::zeros();
+                let (mut prev, mut cur_c) = ([&zero; B], [&zero.c; B]);
+                for b in 0..B {
+                    let (Some(p), Some(c)) = (view[b].state_ref(k), view[b].state_ref(k + 1))
+                    else {
+                        return Err(RolloutError::LengthMismatch);
+                    };
+                    prev[b] = p;
+                    cur_c[b] = &c.c;
+                }
+                let g: [&Gates<NH>; B] = gates.map(|gt| &gt.gates[k]);
+                let mut dxin = [[0.0f32; NX]; B];
+                lstm.vjp_many(
+                    &prev,
+                    &g,
+                    &cur_c,
+                    &mut d.each_mut(),
+                    &mut dxin.each_mut(),
+                    &mut dz.each_mut(),
+                );
+                for b in 0..B {
+                    self.policy.input.vjp_acc(&dxin[b], &mut dsrc_total[b]);
+                }
+            } else {
+                d = [LstmState::zeros(); B];
+            }
+            for b in 0..B {
+                for i in 0..NX {
+                    gx[b][k][i] += dsrc_total[b][i];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The head-gradient terms of a backward pass through `tape` whose control adjoints
+    /// [`Rollout::backward_many`] recorded in `du`, added into `grad` in the order
+    /// [`Rollout::backward`] adds them (so the sum over rollouts keeps its bits). The tape must
+    /// hold every LSTM state (no checkpoints).
+    pub fn head_grad<const T: usize, const N: usize, const S: usize, const L: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        tape: &Tape<NX, NU, NH, T, N, S, L>,
+        du: &[[f32; NU]],
+        grad: &mut DenseParams<NH, NU>,
+    ) -> Result<(), RolloutError> {
+        if du.len() < tape.steps {
+            return Err(RolloutError::LengthMismatch);
+        }
+        for k in (0..tape.steps).rev() {
+            let Some(cur) = tape.state_ref(k + 1) else {
+                return Err(RolloutError::LengthMismatch);
+            };
+            self.policy
+                .control_grad(head, &cur.h, &tape.head[k], &du[k], grad);
+        }
+        Ok(())
+    }
+
     /// Makes the tape hold the segment of LSTM state `i`, recomputing it from its checkpoint
     /// when needed (the same `Lstm::step` as the forward pass: the same bits; `scratch` takes
     /// the gates).

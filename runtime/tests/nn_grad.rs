@@ -6,7 +6,9 @@ mod common;
 use common::Rng;
 use common::*;
 use proptest::prelude::*;
-use tfstl::nn::kernel::{LANES, dot, gemv_acc, gemv_acc_many, gemv_t, gemv_t_pairs, gemv_t_rows};
+use tfstl::nn::kernel::{
+    LANES, dot, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_pairs, gemv_t_rows,
+};
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
     ParamSet, act,
@@ -418,6 +420,27 @@ proptest! {
             prop_assert_eq!(got[i].to_bits(), want.to_bits());
             for g in &grouped {
                 prop_assert_eq!(g[i].to_bits(), want.to_bits());
+            }
+        }
+    }
+
+    /// `gemv_t_many` gives each of its three adjoints the bits of a `dot` per row (input
+    /// counts around its groups of four rows, lengths around the lanes).
+    #[test]
+    fn gemv_t_many_is_a_dot_per_row_and_adjoint(
+        (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
+            Just(ni), Just(no),
+            prop::collection::vec(-10.0f32..10.0, ni * no),
+            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
+        ))
+    ) {
+        let mut got = vec![vec![f32::NAN; ni]; 3];
+        let [g0, g1, g2] = &mut got[..] else { unreachable!() };
+        gemv_t_many(&mut [&mut g0[..], &mut g1[..], &mut g2[..]], &w, &[&dy[0], &dy[1], &dy[2]]);
+        for (b, g) in got.iter().enumerate() {
+            for i in 0..ni {
+                let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
+                prop_assert_eq!(g[i].to_bits(), want.to_bits(), "adjoint {}, row {}", b, i);
             }
         }
     }

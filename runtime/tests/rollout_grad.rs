@@ -578,6 +578,38 @@ fn lock_step_estimates_and_adaptation_change_no_bit() {
             r1.to_bits(),
             est.value(w.head.view(), &mut eight).unwrap().to_bits()
         );
+        // The gradient: with a tape per sample (m ≤ 8 here for eight tapes) its forward passes
+        // run first, in lock step; otherwise each sample's runs before its backward pass.
+        // Fresh buffers, so no tape already holds a rollout.
+        let grads: Vec<_> = (0..3)
+            .map(|run| {
+                let mut g = DenseParams::<NH, NU>::zeros();
+                let head = w.head.view();
+                let r = match run {
+                    0 => est.value_and_grad(head, &mut Box::new(Buf::new()), None, &mut g),
+                    1 => est.value_and_grad(
+                        head,
+                        &mut Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 9, 9>::new()),
+                        None,
+                        &mut g,
+                    ),
+                    _ => est.value_and_grad(
+                        head,
+                        &mut Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, 0, N, 8, 0>::new()),
+                        None,
+                        &mut g,
+                    ),
+                }
+                .unwrap();
+                (r.to_bits(), bits(&g))
+            })
+            .collect();
+        assert_eq!(r1.to_bits(), grads[0].0);
+        assert_eq!(
+            grads[0], grads[1],
+            "{m} samples, 9 tapes with gates: gradient"
+        );
+        assert_eq!(grads[0], grads[2], "{m} samples, 8 tapes: gradient");
         // Adam's first steps are ≈ lr · sign(g), blind to a gradient's last bits; SGD's step
         // carries every bit of the gradient into the head.
         for optimizer in [

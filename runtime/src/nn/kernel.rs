@@ -219,6 +219,79 @@ pub fn gemv_t_pairs(dx: &mut [f32], w: &[f32], dy: &[f32]) {
     }
 }
 
+/// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
+/// each a [`dot`] bit for bit, each weight loaded once for all `B` (a backward pass over `B`
+/// rollouts in lock step).
+#[inline]
+pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
+    let n = dy.first().map_or(0, |d| d.len());
+    let ni = dx.first().map_or(0, |d| d.len());
+    if n == 0 || dy.iter().any(|d| d.len() != n) || dx.iter().any(|d| d.len() != ni) {
+        for (d, y) in dx.iter_mut().zip(dy) {
+            gemv_t(d, w, y);
+        }
+        return;
+    }
+    let nc = n / LANES;
+    let Some(chunks) = cut_chunks(dy, nc) else {
+        return;
+    };
+    let mut rows = w.chunks_exact(n);
+    let mut i = 0;
+    while i + 2 <= ni {
+        let (Some(r0), Some(r1)) = (rows.next(), rows.next()) else {
+            return;
+        };
+        let Some([c0, c1]) = cut_chunks(&[r0, r1], nc) else {
+            return;
+        };
+        let mut s0 = [[0.0f32; LANES]; B];
+        let mut s1 = [[0.0f32; LANES]; B];
+        for (k, (x0, x1)) in c0.iter().zip(c1).enumerate() {
+            for b in 0..B {
+                let y = &chunks[b][k];
+                for l in 0..LANES {
+                    s0[b][l] += x0[l] * y[l];
+                    s1[b][l] += x1[l] * y[l];
+                }
+            }
+        }
+        for (r, (s, row)) in [(&s0, r0), (&s1, r1)].into_iter().enumerate() {
+            let tail = row.as_chunks::<LANES>().1;
+            for ((d, sb), y) in dx.iter_mut().zip(s).zip(dy) {
+                let mut p = lane_sum(sb);
+                for (&a, &b) in tail.iter().zip(y.as_chunks::<LANES>().1) {
+                    p += a * b;
+                }
+                if let Some(v) = d.get_mut(i + r) {
+                    *v = p;
+                }
+            }
+        }
+        i += 2;
+    }
+    for (r, row) in rows.enumerate() {
+        for (d, y) in dx.iter_mut().zip(dy) {
+            if let Some(v) = d.get_mut(i + r) {
+                *v = dot(row, y);
+            }
+        }
+    }
+}
+
+/// Each slice's first `nc` full chunks of [`LANES`], or `None` if one is shorter.
+#[inline]
+fn cut_chunks<'a, const K: usize>(
+    v: &[&'a [f32]; K],
+    nc: usize,
+) -> Option<[&'a [[f32; LANES]]; K]> {
+    let c = v.map(|x| x.as_chunks::<LANES>().0.get(..nc));
+    if c.iter().any(Option::is_none) {
+        return None;
+    }
+    Some(c.map(|x| x.unwrap_or(&[])))
+}
+
 /// Rank-one update `w[i·n + o] += x[i] · dy[o]`, `n = dy.len()` (weight gradient of a dense
 /// layer).
 #[inline]

@@ -13,7 +13,7 @@
 
 use super::ParamSet;
 use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
-use super::kernel::{add_assign, gemv_acc, gemv_acc_many, gemv_t, ger_acc};
+use super::kernel::{add_assign, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, ger_acc};
 
 /// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
 pub type Gates<const NH: usize> = [[f32; NH]; 4];
@@ -180,22 +180,7 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
         grad: Option<&mut LstmParams<NI, NH>>,
         dz: &mut Gates<NH>,
     ) {
-        for j in 0..NH {
-            let (i, f, g, o) = (
-                gates[GATE_I][j],
-                gates[GATE_F][j],
-                gates[GATE_G][j],
-                gates[GATE_O][j],
-            );
-            let tc = tanh(c_out[j]);
-            let dh = d.h[j];
-            let dc = d.c[j] + dh * o * tanh_grad_from_output(tc);
-            dz[GATE_I][j] = dc * g * sigmoid_grad_from_output(i);
-            dz[GATE_F][j] = dc * s.c[j] * sigmoid_grad_from_output(f);
-            dz[GATE_G][j] = dc * i * tanh_grad_from_output(g);
-            dz[GATE_O][j] = dh * tc * sigmoid_grad_from_output(o);
-            d.c[j] = dc * f;
-        }
+        cell_vjp(s, gates, c_out, d, dz);
         let dzf = dz.as_flattened();
         gemv_t(&mut d.h, self.w_hh.as_flattened().as_flattened(), dzf);
         if let Some(dx) = dx {
@@ -207,6 +192,58 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
             add_assign(g.b_ih.as_flattened_mut(), dzf);
             add_assign(g.b_hh.as_flattened_mut(), dzf);
         }
+    }
+}
+
+impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
+    /// [`Lstm::vjp`] of `B` steps (one of each of `B` rollouts in lock step) with the input
+    /// adjoints and no parameter gradients: the transposed products take each weight once for
+    /// all `B` ([`super::kernel::gemv_t_many`]). The same bits for each as [`Lstm::vjp`].
+    #[inline]
+    pub fn vjp_many<const B: usize>(
+        &self,
+        s: &[&LstmState<NH>; B],
+        gates: &[&Gates<NH>; B],
+        c_out: &[&[f32; NH]; B],
+        d: &mut [&mut LstmState<NH>; B],
+        dx: &mut [&mut [f32; NI]; B],
+        dz: &mut [&mut Gates<NH>; B],
+    ) {
+        for b in 0..B {
+            cell_vjp(s[b], gates[b], c_out[b], d[b], dz[b]);
+        }
+        let dzf: [&[f32]; B] = core::array::from_fn(|b| dz[b].as_flattened());
+        let mut dh: [&mut [f32]; B] = d.each_mut().map(|d| &mut d.h[..]);
+        gemv_t_many(&mut dh, self.w_hh.as_flattened().as_flattened(), &dzf);
+        let mut dxs: [&mut [f32]; B] = dx.each_mut().map(|x| &mut x[..]);
+        gemv_t_many(&mut dxs, self.w_ih.as_flattened().as_flattened(), &dzf);
+    }
+}
+
+/// The cell's part of [`Lstm::vjp`]: `dz` from `d = (dh', dc')`, and `d.c` becomes `dc`.
+#[inline]
+fn cell_vjp<const NH: usize>(
+    s: &LstmState<NH>,
+    gates: &Gates<NH>,
+    c_out: &[f32; NH],
+    d: &mut LstmState<NH>,
+    dz: &mut Gates<NH>,
+) {
+    for j in 0..NH {
+        let (i, f, g, o) = (
+            gates[GATE_I][j],
+            gates[GATE_F][j],
+            gates[GATE_G][j],
+            gates[GATE_O][j],
+        );
+        let tc = tanh(c_out[j]);
+        let dh = d.h[j];
+        let dc = d.c[j] + dh * o * tanh_grad_from_output(tc);
+        dz[GATE_I][j] = dc * g * sigmoid_grad_from_output(i);
+        dz[GATE_F][j] = dc * s.c[j] * sigmoid_grad_from_output(f);
+        dz[GATE_G][j] = dc * i * tanh_grad_from_output(g);
+        dz[GATE_O][j] = dh * tc * sigmoid_grad_from_output(o);
+        d.c[j] = dc * f;
     }
 }
 
