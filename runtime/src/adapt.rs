@@ -378,8 +378,9 @@ impl<
     /// full tape mode is used (as it is with buffers that have gate tapes), otherwise gates are
     /// recomputed; both give the same bits. With a tape per sample (`MT ≥ M`, `MT ≥`
     /// [`LOCK_STEP`]) and no `gates`, the rollouts run [`LOCK_STEP`] at a time in lock step as
-    /// in [`Estimate::value`], each group just before its first backward pass (the same bits
-    /// again).
+    /// in [`Estimate::value`], each group just before its first backward pass; with a gate tape
+    /// per sample too (and no checkpoints) so do the backward passes
+    /// ([`Rollout::backward_many`]). The bits are the same again.
     pub fn value_and_grad<
         const N: usize,
         const S: usize,

@@ -646,3 +646,101 @@ fn lock_step_estimates_and_adaptation_change_no_bit() {
         }
     }
 }
+
+/// `Rollout::backward_many` gives each of three rollouts the state adjoints of
+/// `Rollout::backward`, and its recorded control adjoints, added by `Rollout::head_grad` in
+/// sample order, the head gradient bit for bit (from the initial state and from a cached one).
+#[test]
+fn backward_many_is_backward_per_rollout() {
+    let w = Weights::random(9);
+    let policy = w.policy();
+    let r = Rollout {
+        policy: &policy,
+        dynamics: &Bicycle::PAPER,
+    };
+    let dist = nine_samples();
+    let init = lstm_state(3);
+    for start in [
+        Start::Initial {
+            x: x0(),
+            init: &init,
+        },
+        Start::Cached {
+            x: x0(),
+            state: &init,
+        },
+    ] {
+        let mut tapes: Vec<Tape<NX, NU, NH, T, N>> = (0..3).map(|_| Tape::new()).collect();
+        let mut gates: Vec<GateTape<NH, T>> = (0..3).map(|_| GateTape::new()).collect();
+        for b in 0..3 {
+            r.forward(
+                w.head.view(),
+                start,
+                &dist[b],
+                None,
+                &mut tapes[b],
+                Some(&mut gates[b]),
+            )
+            .unwrap();
+        }
+        // A loss adjoint on every predicted state.
+        let seed: Vec<Vec<[f32; NX]>> = (0..3)
+            .map(|b| {
+                (0..=T)
+                    .map(|k| {
+                        core::array::from_fn(|i| ((b * 31 + k * 7 + i) % 13) as f32 * 0.1 - 0.6)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut want_grad = DenseParams::<NH, NU>::zeros();
+        let mut want_gx = seed.clone();
+        for b in 0..3 {
+            let grads = Grads {
+                head: Some(&mut want_grad),
+                lstm: None,
+            };
+            r.backward(
+                w.head.view(),
+                &mut tapes[b],
+                Some(&gates[b]),
+                None,
+                &mut want_gx[b],
+                None,
+                grads,
+            )
+            .unwrap();
+        }
+        let mut got_gx = seed.clone();
+        let mut du = vec![[[0.0f32; NU]; T]; 3];
+        {
+            let [t0, t1, t2] = &mut tapes[..] else {
+                unreachable!()
+            };
+            let [x0, x1, x2] = &mut got_gx[..] else {
+                unreachable!()
+            };
+            let [d0, d1, d2] = &mut du[..] else {
+                unreachable!()
+            };
+            r.backward_many(
+                w.head.view(),
+                [t0, t1, t2],
+                [&gates[0], &gates[1], &gates[2]],
+                [&mut x0[..], &mut x1[..], &mut x2[..]],
+                [&mut d0[..], &mut d1[..], &mut d2[..]],
+            )
+            .unwrap();
+        }
+        let mut got_grad = DenseParams::<NH, NU>::zeros();
+        for b in 0..3 {
+            r.head_grad(w.head.view(), &tapes[b], &du[b], &mut got_grad)
+                .unwrap();
+        }
+        let gx_bits = |g: &Vec<Vec<[f32; NX]>>| -> Vec<u32> {
+            g.iter().flatten().flatten().map(|x| x.to_bits()).collect()
+        };
+        assert_eq!(gx_bits(&got_gx), gx_bits(&want_gx), "state adjoints");
+        assert_eq!(bits(&got_grad), bits(&want_grad), "head gradient");
+    }
+}

@@ -56,8 +56,10 @@ const MANY_BLOCK: usize = if AVX512 {
 const T_ROWS: usize = if AVX2 { 8 } else { 4 };
 
 /// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
-/// for each: four with AVX-512 (0.49 against 0.55 ms for two at M = 4), else two (four tapes
-/// crowded the weights out of a 512 KiB L2 on Zen 1).
+/// for each, and a gradient back-propagates in lock step when it has a gate tape for each too
+/// ([`gemv_t_many`]'s `B`): four with AVX-512 (0.49 against 0.55 ms for two at M = 4; eight
+/// in four-sample groups over L1-resident rows gained nothing), else two (four tapes crowded
+/// the weights out of a 512 KiB L2 on Zen 1).
 pub const LOCK_STEP: usize = if AVX512 { 4 } else { 2 };
 
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
@@ -221,7 +223,9 @@ pub fn gemv_t_pairs(dx: &mut [f32], w: &[f32], dy: &[f32]) {
 
 /// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
 /// each a [`dot`] bit for bit, each weight loaded once for all `B` (a backward pass over `B`
-/// rollouts in lock step).
+/// rollouts in lock step). Two rows per pass: with four adjoints and AVX-512 four rows fell
+/// off a code-generation cliff (the partial sums went to the stack: 6.8 against 0.82 ms for
+/// a gradient at NH = 128, M = 4).
 #[inline]
 pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
     let n = dy.first().map_or(0, |d| d.len());

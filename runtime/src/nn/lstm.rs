@@ -193,9 +193,7 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
             add_assign(g.b_hh.as_flattened_mut(), dzf);
         }
     }
-}
 
-impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     /// [`Lstm::vjp`] of `B` steps (one of each of `B` rollouts in lock step) with the input
     /// adjoints and no parameter gradients: the transposed products take each weight once for
     /// all `B` ([`super::kernel::gemv_t_many`]). The same bits for each as [`Lstm::vjp`].
