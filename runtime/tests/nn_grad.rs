@@ -376,7 +376,7 @@ proptest! {
     }
 
     /// `gemv_acc_many` gives each of its three inputs the bits of `gemv_acc` (output counts
-    /// below, at and beyond its blocks of 16 to 64, input counts beyond its 32-row passes).
+    /// below, at and beyond its blocks of 16 to 64, input counts beyond its 64-row passes).
     #[test]
     fn gemv_acc_many_is_gemv_acc_per_input(
         (w, x, y) in (0usize..70, 1usize..140).prop_flat_map(|(ni, no)| (

@@ -95,8 +95,10 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
 }
 
 /// Input rows per pass of [`gemv_acc_many`]: their `B` inputs are gathered once for all blocks
-/// of outputs, so the inner loop loads no input through a bound check.
-const MANY_ROWS: usize = 32;
+/// of outputs, so the inner loop loads no input through a bound check. 64: rollout + ρ at
+/// NH = 128, M = 16 took 1.13 ms against 1.17 ms with 32 and 1.13 ms with 96 (the mean of
+/// three alternating runs of each; this VM's speed drifted by 15 % across them).
+const MANY_ROWS: usize = 64;
 
 /// [`gemv_acc`] for `B` input vectors in one pass over `w`: `ys[b][o] += Σ_i xs[b][i] ·
 /// w[i·n + o]`, each weight loaded once for all `B`. Every output's sum is [`gemv_acc`]'s,
