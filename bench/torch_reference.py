@@ -11,7 +11,8 @@ torch min/max/cummax/unfold; optionally log-sum-exp) of the paper's coverage spe
 
 for x_cov = 5. CPU, one thread, float32; the M disturbance samples are one batch (the
 favourable choice for torch; tfstl's estimates run two or four samples in lock step on a tape
-each, its gradients one sample after another).
+each, and so do its gradients with a gate tape per sample too; with one tape they run one
+sample after another).
 
 Timed (median over many repetitions of time.perf_counter):
   rollout_rho    M rollouts from t = 0 + robustness, E[rho] under torch.no_grad();
