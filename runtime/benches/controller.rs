@@ -329,8 +329,13 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
         }
     }
 
-    fn rollout_grad(&self, g: &mut BenchmarkGroup<'_, WallTime>, full: bool) {
-        let mut buf = Box::new(Buf::<NH>::new());
+    /// `Estimate::value_and_grad` with `buf`, and a gate tape of its own when `full`.
+    fn rollout_grad<const MT: usize, const G: usize>(
+        &self,
+        g: &mut BenchmarkGroup<'_, WallTime>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, 0, N, MT, G>,
+        full: bool,
+    ) {
         let mut gates = Box::new(GateTape::<NH, T>::new());
         let mut grad = Box::new(DenseParams::<NH, NU>::zeros());
         for m in MS {
@@ -339,30 +344,7 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
                 b.iter(|| {
                     grad.zero();
                     let gt = full.then_some(&mut *gates);
-                    let rho =
-                        est.value_and_grad(black_box(self.s.head.view()), &mut buf, gt, &mut grad);
-                    black_box(&*grad);
-                    rho
-                })
-            });
-        }
-    }
-
-    /// `rollout_grad` with the host's buffers (a tape and a gate tape per sample).
-    fn rollout_grad_tapes(&self, g: &mut BenchmarkGroup<'_, WallTime>) {
-        let mut buf = Box::new(BufGates::<NH>::new());
-        let mut grad = Box::new(DenseParams::<NH, NU>::zeros());
-        for m in MS {
-            let est = self.estimate(m);
-            g.bench_function(format!("nh{NH}_m{m}"), |b| {
-                b.iter(|| {
-                    grad.zero();
-                    let rho = est.value_and_grad(
-                        black_box(self.s.head.view()),
-                        &mut buf,
-                        None,
-                        &mut grad,
-                    );
+                    let rho = est.value_and_grad(black_box(self.s.head.view()), buf, gt, &mut grad);
                     black_box(&*grad);
                     rho
                 })
@@ -446,13 +428,14 @@ fn benches(c: &mut Criterion) {
         ("rollout_grad_full", true),
     ] {
         let mut g = c.benchmark_group(name);
-        c32.rollout_grad(&mut g, full);
-        c128.rollout_grad(&mut g, full);
+        c32.rollout_grad(&mut g, &mut Box::new(Buf::<32>::new()), full);
+        c128.rollout_grad(&mut g, &mut Box::new(Buf::<128>::new()), full);
         g.finish();
     }
+    // The host's buffers: a tape and a gate tape per sample.
     let mut g = c.benchmark_group("rollout_grad_tapes");
-    c32.rollout_grad_tapes(&mut g);
-    c128.rollout_grad_tapes(&mut g);
+    c32.rollout_grad(&mut g, &mut Box::new(BufGates::<32>::new()), false);
+    c128.rollout_grad(&mut g, &mut Box::new(BufGates::<128>::new()), false);
     g.finish();
     let mut g = c.benchmark_group("tfstar3_step");
     g.sample_size(50);

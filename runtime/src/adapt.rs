@@ -498,18 +498,7 @@ impl<
         }
         Ok((sum + rho_last) / m as f32)
     }
-}
 
-impl<
-    D: Dynamics<NX, NU>,
-    const NX: usize,
-    const NU: usize,
-    const NH: usize,
-    const T: usize,
-    const CAP: usize,
-    const NS: usize,
-> Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>
-{
     /// [`Estimate::value_and_grad_from`] with a tape and a gate tape per sample (`MT = G ≥ M`,
     /// `MT ≥` [`LOCK_STEP`], no checkpoints): the samples go through their backward passes
     /// [`LOCK_STEP`] at a time in lock step ([`Rollout::backward_many`]), each group rolled out
