@@ -521,7 +521,6 @@ impl<
     ) -> Result<f32, AdaptError> {
         let m = self.w.len();
         let last = m - 1;
-        let scale = 1.0 / m as f32;
         let mut rho = [0.0f32; MT];
         // The last sample's group (full, or the samples after the last full group).
         let group0 = last - last % LOCK_STEP;
@@ -532,7 +531,7 @@ impl<
             self.rollout
                 .head_grad(head, &buf.tapes[last], &du_last[LOCK_STEP - 1], grad)?;
         } else {
-            self.one(head, buf, last, held, scale, &mut rho, grad)?;
+            self.one(head, buf, last, held, &mut rho, grad)?;
         }
         let mut du = [[[0.0f32; NU]; T]; LOCK_STEP];
         for g in (0..group0).step_by(LOCK_STEP) {
@@ -546,7 +545,7 @@ impl<
                 let d = &du_last[i - group0];
                 self.rollout.head_grad(head, &buf.tapes[i], d, grad)?;
             } else {
-                self.one(head, buf, i, held, scale, &mut rho, grad)?;
+                self.one(head, buf, i, held, &mut rho, grad)?;
             }
         }
         let mut sum = 0.0f32;
@@ -609,18 +608,17 @@ impl<
 
     /// Sample `i` alone on its tape: rolled out (unless `held`), its robustness gradient and
     /// a backward pass adding its head terms into `grad`.
-    #[allow(clippy::too_many_arguments)]
     fn one<const N: usize, const S: usize, const L: usize, const MT: usize, const G: usize>(
         &self,
         head: Dense<'_, NH, NU>,
         buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
         i: usize,
         held: bool,
-        scale: f32,
         rho: &mut [f32; MT],
         grad: &mut DenseParams<NH, NU>,
     ) -> Result<(), AdaptError> {
         let k = self.steps;
+        let scale = 1.0 / self.w.len() as f32;
         if !held {
             self.roll(head, i, &mut buf.tapes[i], buf.gates.get_mut(i))?;
         }
