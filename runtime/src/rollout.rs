@@ -513,7 +513,6 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
     /// Head gradients are not accumulated here: `du[b][k]` receives the adjoint of the commanded
     /// control `u_k` that [`Policy::control_vjp`] takes, so a caller can add the head terms in
     /// the order it needs. Every `gx[b]` gets the bits [`Rollout::backward`] gives it.
-    #[allow(clippy::type_complexity)]
     pub fn backward_many<
         const T: usize,
         const N: usize,
