@@ -265,12 +265,8 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
         for (r, (s, row)) in [(&s0, r0), (&s1, r1)].into_iter().enumerate() {
             let tail = row.as_chunks::<LANES>().1;
             for ((d, sb), y) in dx.iter_mut().zip(s).zip(dy) {
-                let mut p = lane_sum(sb);
-                for (&a, &b) in tail.iter().zip(y.as_chunks::<LANES>().1) {
-                    p += a * b;
-                }
                 if let Some(v) = d.get_mut(i + r) {
-                    *v = p;
+                    *v = finish(sb, tail, y.as_chunks::<LANES>().1);
                 }
             }
         }
@@ -335,11 +331,7 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
             s[l] += xa[l] * xb[l];
         }
     }
-    let mut r = lane_sum(&s);
-    for (&x, &y) in ra.iter().zip(rb) {
-        r += x * y;
-    }
-    r
+    finish(&s, ra, rb)
 }
 
 /// `[dot(rows[0], b), …]`, bit for bit, with one pass over `b`. Every row must be as long as
@@ -347,15 +339,10 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 #[inline]
 fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
     let (cb, rb) = b.as_chunks::<LANES>();
-    let n = cb.len();
     // Each row cut to `b`'s full chunks, so the loop below needs no check per row.
-    let chunks: [&[[f32; LANES]]; R] = rows.map(|r| {
-        let c = r.as_chunks::<LANES>().0;
-        c.get(..n).unwrap_or(c)
-    });
-    if chunks.iter().any(|c| c.len() != n) {
+    let Some(chunks) = cut_chunks(rows, cb.len()) else {
         return rows.map(|r| dot(r, b));
-    }
+    };
     let mut s = [[0.0f32; LANES]; R];
     for (k, xb) in cb.iter().enumerate() {
         for (sr, c) in s.iter_mut().zip(&chunks) {
@@ -365,13 +352,7 @@ fn dot_rows<const R: usize>(rows: &[&[f32]; R], b: &[f32]) -> [f32; R] {
             }
         }
     }
-    core::array::from_fn(|r| {
-        let mut p = lane_sum(&s[r]);
-        for (&x, &y) in rows[r].as_chunks::<LANES>().1.iter().zip(rb) {
-            p += x * y;
-        }
-        p
-    })
+    core::array::from_fn(|r| finish(&s[r], rows[r].as_chunks::<LANES>().1, rb))
 }
 
 /// `(dot(a0, b), dot(a1, b))`, bit for bit, with one pass over `b`.
@@ -401,4 +382,15 @@ fn dot2(a0: &[f32], a1: &[f32], b: &[f32]) -> (f32, f32) {
 #[inline]
 fn lane_sum(s: &[f32; LANES]) -> f32 {
     ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]))
+}
+
+/// The end of a [`dot`]: its partial sums `s` combined by [`lane_sum`], then the tails `ta`,
+/// `tb` beyond the last full chunks added in index order.
+#[inline]
+fn finish(s: &[f32; LANES], ta: &[f32], tb: &[f32]) -> f32 {
+    let mut r = lane_sum(s);
+    for (&x, &y) in ta.iter().zip(tb) {
+        r += x * y;
+    }
+    r
 }
