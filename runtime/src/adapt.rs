@@ -376,11 +376,10 @@ impl<
 
     /// E\[ρ\] with head `head`, and ∂E\[ρ\]/∂head accumulated into `grad`. With `gates` the
     /// full tape mode is used (as it is with buffers that have gate tapes), otherwise gates are
-    /// recomputed; both give the same bits. With a tape per sample (`MT ≥ M`, `MT ≥`
-    /// [`LOCK_STEP`]) and no `gates`, the rollouts run [`LOCK_STEP`] at a time in lock step as
-    /// in [`Estimate::value`], each group just before its first backward pass; with a gate tape
-    /// per sample too (and no checkpoints) so do the backward passes
-    /// ([`Rollout::backward_many`]). The bits are the same again.
+    /// recomputed; both give the same bits. With a tape and a gate tape per sample (`MT = G ≥
+    /// M`, `MT ≥` [`LOCK_STEP`], no checkpoints) and no `gates`, the rollouts and backward
+    /// passes run [`LOCK_STEP`] at a time in lock step ([`Rollout::forward_many`],
+    /// [`Rollout::backward_many`]); the bits are the same again.
     pub fn value_and_grad<
         const N: usize,
         const S: usize,
@@ -418,7 +417,10 @@ impl<
     ) -> Result<f32, AdaptError> {
         self.check()?;
         let m = self.w.len();
-        let scale = 1.0 / m as f32;
+        // A tape and a gate tape per sample: backward passes in lock step.
+        if gates.is_none() && G == MT && S == 0 && MT >= LOCK_STEP && MT >= m {
+            return self.grad_lock_step(head, buf, grad, held);
+        }
         let last = m - 1;
         // Samples `first_held..m` are on tapes `i % MT`; the others reuse the last one's tape
         // once its backward pass is done.
@@ -427,74 +429,35 @@ impl<
         } else {
             m
         };
-        // A tape and a gate tape per sample: backward passes in lock step too.
-        if gates.is_none() && G == MT && S == 0 && MT >= LOCK_STEP && MT >= m {
-            return self.grad_lock_step(head, buf, grad, held);
-        }
-        // Lock step: every sample on tape `i`, rolled out with its group of `LOCK_STEP` (from
-        // `rolled` on, and the last sample's group from `group0` on, first).
-        let lock = !held && gates.is_none() && MT >= LOCK_STEP && MT >= m;
-        let group0 = if lock { last - last % LOCK_STEP } else { m };
-        let mut rolled = 0;
         let free = last % MT;
         let k = self.steps;
         let (mut sum, mut rho_last) = (0.0f32, 0.0f32);
         for i in core::iter::once(last).chain(0..last) {
-            let slot = if lock || i >= first_held {
-                i % MT
-            } else {
-                free
-            };
-            if lock {
-                if i == last {
-                    let mut j = group0;
-                    while j < m {
-                        j += self.roll_from(head, j, buf)?;
-                    }
-                } else if i >= rolled && i < group0 {
-                    rolled = i + self.roll_from(head, i, buf)?;
-                }
-            } else if i < first_held {
+            let slot = if i >= first_held { i % MT } else { free };
+            if i < first_held {
                 let gt = match gates.as_deref_mut() {
                     Some(g) => Some(g),
                     None => buf.gates.get_mut(slot),
                 };
                 self.roll(head, i, &mut buf.tapes[slot], gt)?;
             }
-            let tape = &mut buf.tapes[slot];
-            let gx = &mut buf.gx[..k + 1];
-            gx.fill([0.0; NX]);
-            let rho = robustness_grad(
-                self.formula,
-                self.signals,
-                self.history,
-                &tape.states()[1..],
-                self.mode,
-                scale,
+            let gt = match gates.as_deref() {
+                Some(g) => Some(g),
+                None => buf.gates.get(slot),
+            };
+            let rho = self.backprop(
+                head,
+                &mut buf.tapes[slot],
+                gt,
+                &mut buf.gx[..k + 1],
                 &mut buf.traj,
-                gx,
+                grad,
             )?;
             if i == last {
                 rho_last = rho;
             } else {
                 sum += rho;
             }
-            let gt = match gates.as_deref() {
-                Some(g) => Some(g),
-                None => buf.gates.get(slot),
-            };
-            self.rollout.backward(
-                head,
-                tape,
-                gt,
-                None,
-                gx,
-                None,
-                Grads {
-                    head: Some(&mut *grad),
-                    lstm: None,
-                },
-            )?;
         }
         Ok((sum + rho_last) / m as f32)
     }
@@ -617,37 +580,51 @@ impl<
         rho: &mut [f32; MT],
         grad: &mut DenseParams<NH, NU>,
     ) -> Result<(), AdaptError> {
-        let k = self.steps;
-        let scale = 1.0 / self.w.len() as f32;
         if !held {
             self.roll(head, i, &mut buf.tapes[i], buf.gates.get_mut(i))?;
         }
-        let tape = &mut buf.tapes[i];
-        let gx = &mut buf.gx[..k + 1];
+        let k = self.steps;
+        rho[i] = self.backprop(
+            head,
+            &mut buf.tapes[i],
+            buf.gates.get(i),
+            &mut buf.gx[..k + 1],
+            &mut buf.traj,
+            grad,
+        )?;
+        Ok(())
+    }
+
+    /// One sample's robustness gradient on `tape` (into `gx`, `steps + 1` long) and its
+    /// backward pass, adding its head terms into `grad` (`gates`: its gate tape in full mode);
+    /// returns its ρ.
+    fn backprop<const N: usize, const S: usize, const L: usize>(
+        &self,
+        head: Dense<'_, NH, NU>,
+        tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+        gates: Option<&GateTape<NH, T>>,
+        gx: &mut [[f32; NX]],
+        traj: &mut TrajectoryBuffers<NX, N, NS, CAP>,
+        grad: &mut DenseParams<NH, NU>,
+    ) -> Result<f32, AdaptError> {
         gx.fill([0.0; NX]);
-        rho[i] = robustness_grad(
+        let rho = robustness_grad(
             self.formula,
             self.signals,
             self.history,
             &tape.states()[1..],
             self.mode,
-            scale,
-            &mut buf.traj,
+            1.0 / self.w.len() as f32,
+            traj,
             gx,
         )?;
-        self.rollout.backward(
-            head,
-            tape,
-            buf.gates.get(i),
-            None,
-            gx,
-            None,
-            Grads {
-                head: Some(grad),
-                lstm: None,
-            },
-        )?;
-        Ok(())
+        let grads = Grads {
+            head: Some(grad),
+            lstm: None,
+        };
+        self.rollout
+            .backward(head, tape, gates, None, gx, None, grads)?;
+        Ok(rho)
     }
 }
 

@@ -578,9 +578,9 @@ fn lock_step_estimates_and_adaptation_change_no_bit() {
             r1.to_bits(),
             est.value(w.head.view(), &mut eight).unwrap().to_bits()
         );
-        // The gradient: with a tape per sample (m ≤ 8 here for eight tapes) its forward passes
-        // run first, in lock step; otherwise each sample's runs before its backward pass.
-        // Fresh buffers, so no tape already holds a rollout.
+        // The gradient: with a tape and a gate tape per sample (nine) its rollouts and backward
+        // passes run in lock step; with one tape, or eight without gate tapes, one sample after
+        // another. Fresh buffers, so no tape already holds a rollout.
         let grads: Vec<_> = (0..3)
             .map(|run| {
                 let mut g = DenseParams::<NH, NU>::zeros();
