@@ -28,17 +28,21 @@ const AVX512: bool = cfg!(target_feature = "avx512f");
 const AVX2: bool = cfg!(target_feature = "avx2");
 
 /// Outputs per block of [`gemv_acc`]. AVX-512: 128 against 64 and 16, 186 against 216 and
-/// 570 µs at M = 1; AVX2: 64 (214 µs); SSE2: 16 against 24 and 32; Arm: 8, since 16
-/// accumulators plus 16 weights and the input spill (3.8 instructions per multiply-add at 16).
+/// 570 µs at M = 1; AVX2: 64 (214 µs); SSE2: 16 against 24 and 32; Arm: 16, then [`BLOCK2`]
+/// for what is left. An NH = 128 gate evaluation under QEMU (`cargo run --release --bin
+/// kernels` in `firmware/`) takes 186 128 instructions with 16, 190 140 with 12 and 211 476
+/// with 8, once [`gemv_acc`] is inlined into its caller (without, a runtime unroll makes it
+/// 248 984); two input rows per pass: 245 684.
 const BLOCK: usize = if AVX512 {
     128
 } else if AVX2 {
     64
-} else if cfg!(target_arch = "arm") {
-    8
 } else {
     16
 };
+/// Block size of [`gemv_acc`] for the outputs that [`BLOCK`] leaves (0: none, they go one
+/// [`axpy`] per input).
+const BLOCK2: usize = if cfg!(target_arch = "arm") { 8 } else { 0 };
 
 /// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
 /// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
@@ -65,33 +69,50 @@ pub const LOCK_STEP: usize = if AVX512 { 4 } else { 2 };
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///
 /// `w` is input-major: row `i` holds the weights from input `i` to every output. Outputs are
-/// processed in blocks (8 on Arm, 16 to 128 on the host by its vector unit) held in registers
+/// processed in blocks (16 then 8 on Arm, 16 to 128 on the host by its vector unit) held in registers
 /// across all inputs (each output's sum is still `((y + w₀x₀) + w₁x₁) + …`, so blocking
-/// changes no bits).
-#[inline]
+/// changes no bits). Always inlined on Arm, where the caller's constant `n` keeps LLVM from
+/// unrolling the row loop.
+#[cfg_attr(target_arch = "arm", inline(always))]
+#[cfg_attr(not(target_arch = "arm"), inline)]
 pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     debug_assert_eq!(w.len(), x.len() * y.len());
     let n = y.len();
     if n == 0 {
         return;
     }
-    let (blocks, tail) = y.as_chunks_mut::<BLOCK>();
+    let mut t0 = gemv_blocks::<BLOCK>(y, 0, w, x);
+    if BLOCK2 > 0 {
+        t0 = gemv_blocks::<BLOCK2>(y, t0, w, x);
+    }
+    let tail = &mut y[t0..];
+    for (row, &xi) in w.chunks_exact(n).zip(x) {
+        axpy(tail, xi, &row[t0..]);
+    }
+}
+
+/// [`gemv_acc`]'s outputs from `t0` in blocks of `K`; returns where the blocks end.
+#[inline(always)]
+fn gemv_blocks<const K: usize>(y: &mut [f32], t0: usize, w: &[f32], x: &[f32]) -> usize {
+    let n = y.len();
+    let Some(ys) = y.get_mut(t0..) else {
+        return t0;
+    };
+    let (blocks, tail) = ys.as_chunks_mut::<K>();
     for (b, yb) in blocks.iter_mut().enumerate() {
         let mut acc = *yb;
+        let c0 = t0 + b * K;
         for (row, &xi) in w.chunks_exact(n).zip(x) {
-            let Some(wb) = row.get(b * BLOCK..(b + 1) * BLOCK) else {
+            let Some(wb) = row.get(c0..c0 + K) else {
                 continue;
             };
-            for k in 0..BLOCK {
+            for k in 0..K {
                 acc[k] += wb[k] * xi;
             }
         }
         *yb = acc;
     }
-    let t0 = n - tail.len();
-    for (row, &xi) in w.chunks_exact(n).zip(x) {
-        axpy(tail, xi, &row[t0..]);
-    }
+    n - tail.len()
 }
 
 /// Input rows per pass of [`gemv_acc_many`]: their `B` inputs are gathered once for all blocks
