@@ -40,9 +40,9 @@ const BLOCK: usize = if AVX512 {
 } else {
     16
 };
-/// Block size of [`gemv_acc`] for the outputs that [`BLOCK`] leaves (0: none, they go one
-/// [`axpy`] per input).
-const BLOCK2: usize = if cfg!(target_arch = "arm") { 8 } else { 0 };
+/// Block size of [`gemv_acc`] for the outputs that [`BLOCK`] leaves (on the host `BLOCK`
+/// itself, so none); what is left after it goes one [`axpy`] per input.
+const BLOCK2: usize = if cfg!(target_arch = "arm") { 8 } else { BLOCK };
 
 /// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
 /// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
@@ -81,10 +81,8 @@ pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
     if n == 0 {
         return;
     }
-    let mut t0 = gemv_blocks::<BLOCK>(y, 0, w, x);
-    if BLOCK2 > 0 {
-        t0 = gemv_blocks::<BLOCK2>(y, t0, w, x);
-    }
+    let t0 = gemv_blocks::<BLOCK>(y, 0, w, x);
+    let t0 = gemv_blocks::<BLOCK2>(y, t0, w, x);
     let tail = &mut y[t0..];
     for (row, &xi) in w.chunks_exact(n).zip(x) {
         axpy(tail, xi, &row[t0..]);
