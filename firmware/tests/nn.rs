@@ -1,9 +1,11 @@
 //! On-target: dense and LSTM reverse mode against central differences of the forward pass,
-//! computed on the M4F itself.
+//! computed on the M4F itself, and the forward product's accumulation order in this target's
+//! blocking.
 #![no_std]
 #![no_main]
 
 use cortex_m_rt::entry;
+use tfstl::nn::kernel::gemv_acc;
 use tfstl::nn::{DenseParams, Gates, LstmParams, LstmState, ParamSet};
 use tfstl::rng::Rng;
 use tfstl_firmware::check::Suite;
@@ -136,11 +138,35 @@ fn lstm(s: &mut Suite, rng: &mut Rng) {
     }
 }
 
+/// `gemv_acc` in the Arm build's blocks (16 outputs, then 8, then one at a time: 29 outputs
+/// take all three) is bit-equal to the scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`.
+fn gemv_order(s: &mut Suite, rng: &mut Rng) {
+    const I: usize = 7;
+    const O: usize = 29;
+    let mut w = [0.0f32; I * O];
+    let mut x = [0.0f32; I];
+    let mut y = [0.0f32; O];
+    fill(rng, &mut w, 2.0);
+    fill(rng, &mut x, 2.0);
+    fill(rng, &mut y, 2.0);
+    let mut got = y;
+    gemv_acc(&mut got, &w, &x);
+    let same = (0..O).all(|o| {
+        let mut want = y[o];
+        for i in 0..I {
+            want += w[i * O + o] * x[i];
+        }
+        got[o].to_bits() == want.to_bits()
+    });
+    s.check("gemv_acc_order", same);
+}
+
 #[entry]
 fn main() -> ! {
     let mut s = Suite::new("nn");
     let mut rng = Rng::new(2024);
     dense(&mut s, &mut rng);
     lstm(&mut s, &mut rng);
+    gemv_order(&mut s, &mut rng);
     s.finish()
 }

@@ -7,7 +7,8 @@ use common::Rng;
 use common::*;
 use proptest::prelude::*;
 use tfstl::nn::kernel::{
-    LANES, dot, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_pairs, gemv_t_rows,
+    LANES, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_pairs,
+    gemv_t_rows,
 };
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
@@ -354,10 +355,12 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     /// `gemv_acc` accumulates every output over the inputs in index order: bit-equal to the
-    /// scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`.
+    /// scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`; so does the Arm build's blocking
+    /// (16 outputs, then 8, then the rest), checked here on the host (output counts around
+    /// both blocks).
     #[test]
     fn gemv_acc_has_the_documented_order(
-        (ni, no, w, x, y) in (0usize..20, 1usize..40).prop_flat_map(|(ni, no)| (
+        (ni, no, w, x, y) in (0usize..20, 1usize..60).prop_flat_map(|(ni, no)| (
             Just(ni), Just(no),
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(-10.0f32..10.0, ni),
@@ -366,12 +369,15 @@ proptest! {
     ) {
         let mut got = y.clone();
         gemv_acc(&mut got, &w, &x);
+        let mut arm = y.clone();
+        gemv_acc_blocked::<16, 8>(&mut arm, &w, &x);
         for o in 0..no {
             let mut want = y[o];
             for i in 0..ni {
                 want += w[i * no + o] * x[i];
             }
             prop_assert_eq!(got[o].to_bits(), want.to_bits());
+            prop_assert_eq!(arm[o].to_bits(), want.to_bits());
         }
     }
 

@@ -69,27 +69,35 @@ pub const LOCK_STEP: usize = if AVX512 { 4 } else { 2 };
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///
 /// `w` is input-major: row `i` holds the weights from input `i` to every output. Outputs are
-/// processed in blocks (16 then 8 on Arm, 16 to 128 on the host by its vector unit) held in registers
-/// across all inputs (each output's sum is still `((y + w₀x₀) + w₁x₁) + …`, so blocking
-/// changes no bits). Always inlined on Arm, where the caller's constant `n` keeps LLVM from
-/// unrolling the row loop.
+/// processed in blocks (16 then 8 on Arm, 16 to 128 on the host by its vector unit) held in
+/// registers across all inputs (each output's sum is still `((y + w₀x₀) + w₁x₁) + …`, so
+/// blocking changes no bits). Always inlined on Arm, where the caller's constant `n` keeps
+/// LLVM from unrolling the row loop.
 #[cfg_attr(target_arch = "arm", inline(always))]
 #[cfg_attr(not(target_arch = "arm"), inline)]
 pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
+    gemv_acc_blocked::<BLOCK, BLOCK2>(y, w, x);
+}
+
+/// [`gemv_acc`] in blocks of `K1` outputs, then of `K2` for what is left, then one [`axpy`]
+/// per input, so tests on any target can check each target's blocking.
+#[doc(hidden)]
+#[inline(always)]
+pub fn gemv_acc_blocked<const K1: usize, const K2: usize>(y: &mut [f32], w: &[f32], x: &[f32]) {
     debug_assert_eq!(w.len(), x.len() * y.len());
     let n = y.len();
     if n == 0 {
         return;
     }
-    let t0 = gemv_blocks::<BLOCK>(y, 0, w, x);
-    let t0 = gemv_blocks::<BLOCK2>(y, t0, w, x);
+    let t0 = gemv_blocks::<K1>(y, 0, w, x);
+    let t0 = gemv_blocks::<K2>(y, t0, w, x);
     let tail = &mut y[t0..];
     for (row, &xi) in w.chunks_exact(n).zip(x) {
         axpy(tail, xi, &row[t0..]);
     }
 }
 
-/// [`gemv_acc`]'s outputs from `t0` in blocks of `K`; returns where the blocks end.
+/// [`gemv_acc_blocked`]'s outputs from `t0` in blocks of `K`; returns where the blocks end.
 #[inline(always)]
 fn gemv_blocks<const K: usize>(y: &mut [f32], t0: usize, w: &[f32], x: &[f32]) -> usize {
     let n = y.len();
