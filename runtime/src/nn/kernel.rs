@@ -334,6 +334,25 @@ pub fn ger_acc(w: &mut [f32], x: &[f32], dy: &[f32]) {
     }
 }
 
+/// `y[o] = a[o] + b[o]` for every `o` (all of equal length), in chunks of 16, whose loads
+/// take immediate offsets on Arm (the LSTM bias sum: an NH = 128 gate evaluation under QEMU
+/// 186 128 → 183 756 instructions).
+#[inline]
+pub fn add_to(y: &mut [f32], a: &[f32], b: &[f32]) {
+    debug_assert!(y.len() == a.len() && y.len() == b.len());
+    let (yc, yr) = y.as_chunks_mut::<16>();
+    let (ac, ar) = a.as_chunks::<16>();
+    let (bc, br) = b.as_chunks::<16>();
+    for ((yk, ak), bk) in yc.iter_mut().zip(ac).zip(bc) {
+        for l in 0..16 {
+            yk[l] = ak[l] + bk[l];
+        }
+    }
+    for ((yo, &ao), &bo) in yr.iter_mut().zip(ar).zip(br) {
+        *yo = ao + bo;
+    }
+}
+
 /// `y[o] += x[o]` for every `o`.
 #[inline]
 pub fn add_assign(y: &mut [f32], x: &[f32]) {

@@ -13,7 +13,7 @@
 
 use super::ParamSet;
 use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
-use super::kernel::{add_assign, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, ger_acc};
+use super::kernel::{add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, ger_acc};
 
 /// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
 pub type Gates<const NH: usize> = [[f32; NH]; 4];
@@ -71,13 +71,7 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     #[inline]
     pub fn gates(&self, x: &[f32; NI], h: &[f32; NH], gates: &mut Gates<NH>) {
         let z = gates.as_flattened_mut();
-        for ((zk, &bi), &bh) in z
-            .iter_mut()
-            .zip(self.b_ih.as_flattened())
-            .zip(self.b_hh.as_flattened())
-        {
-            *zk = bi + bh;
-        }
+        add_to(z, self.b_ih.as_flattened(), self.b_hh.as_flattened());
         gemv_acc(z, self.w_ih.as_flattened().as_flattened(), x);
         gemv_acc(z, self.w_hh.as_flattened().as_flattened(), h);
         activate(gates);
@@ -93,14 +87,11 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
         gates: &mut [&mut Gates<NH>; B],
     ) {
         for g in gates.iter_mut() {
-            for ((zk, &bi), &bh) in g
-                .as_flattened_mut()
-                .iter_mut()
-                .zip(self.b_ih.as_flattened())
-                .zip(self.b_hh.as_flattened())
-            {
-                *zk = bi + bh;
-            }
+            add_to(
+                g.as_flattened_mut(),
+                self.b_ih.as_flattened(),
+                self.b_hh.as_flattened(),
+            );
         }
         let mut z = gates.each_mut().map(|g| g.as_flattened_mut());
         gemv_acc_many(
