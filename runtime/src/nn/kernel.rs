@@ -334,12 +334,16 @@ pub fn ger_acc(w: &mut [f32], x: &[f32], dy: &[f32]) {
     }
 }
 
-/// `y[o] = a[o] + b[o]` for every `o` (all of equal length), in chunks of 16, whose loads
-/// take immediate offsets on Arm (the LSTM bias sum: an NH = 128 gate evaluation under QEMU
-/// 186 128 → 183 756 instructions).
+/// `y[o] = a[o] + b[o]` for every `o` (all of equal length). On Arm in chunks of 16, whose
+/// loads take immediate offsets (the LSTM bias sum: an NH = 128 gate evaluation under QEMU
+/// 186 128 → 183 756 instructions); on the host one loop, which it vectorises (in chunks,
+/// rollout + ρ at NH = 128, M = 16 took 1.41–1.53 ms against 1.09–1.14 ms).
 #[inline]
 pub fn add_to(y: &mut [f32], a: &[f32], b: &[f32]) {
     debug_assert!(y.len() == a.len() && y.len() == b.len());
+    if !cfg!(target_arch = "arm") {
+        return add_each(y, a, b);
+    }
     let (yc, yr) = y.as_chunks_mut::<16>();
     let (ac, ar) = a.as_chunks::<16>();
     let (bc, br) = b.as_chunks::<16>();
@@ -348,7 +352,13 @@ pub fn add_to(y: &mut [f32], a: &[f32], b: &[f32]) {
             yk[l] = ak[l] + bk[l];
         }
     }
-    for ((yo, &ao), &bo) in yr.iter_mut().zip(ar).zip(br) {
+    add_each(yr, ar, br);
+}
+
+/// [`add_to`] one element at a time.
+#[inline]
+fn add_each(y: &mut [f32], a: &[f32], b: &[f32]) {
+    for ((yo, &ao), &bo) in y.iter_mut().zip(a).zip(b) {
         *yo = ao + bo;
     }
 }
