@@ -531,23 +531,13 @@ impl<
         du: &mut [[[f32; NU]; T]; LOCK_STEP],
     ) -> Result<(), AdaptError> {
         let k = self.steps;
-        let scale = 1.0 / self.w.len() as f32;
         if !held && self.roll_from(head, g, buf)? != LOCK_STEP {
             return Err(RolloutError::LengthMismatch.into());
         }
         let mut gx = [[[0.0f32; NX]; N]; LOCK_STEP];
         for (j, gxj) in gx.iter_mut().enumerate() {
             let gxj = gxj.get_mut(..k + 1).ok_or(RolloutError::TooManySteps)?;
-            rho[g + j] = robustness_grad(
-                self.formula,
-                self.signals,
-                self.history,
-                &buf.tapes[g + j].states()[1..],
-                self.mode,
-                scale,
-                &mut buf.traj,
-                gxj,
-            )?;
+            rho[g + j] = self.rho_grad(buf.tapes[g + j].states(), &mut buf.traj, gxj)?;
         }
         let (Some(tapes), Some(gates)) = (
             buf.tapes
@@ -607,17 +597,7 @@ impl<
         traj: &mut TrajectoryBuffers<NX, N, NS, CAP>,
         grad: &mut DenseParams<NH, NU>,
     ) -> Result<f32, AdaptError> {
-        gx.fill([0.0; NX]);
-        let rho = robustness_grad(
-            self.formula,
-            self.signals,
-            self.history,
-            &tape.states()[1..],
-            self.mode,
-            1.0 / self.w.len() as f32,
-            traj,
-            gx,
-        )?;
+        let rho = self.rho_grad(tape.states(), traj, gx)?;
         let grads = Grads {
             head: Some(grad),
             lstm: None,
@@ -625,6 +605,28 @@ impl<
         self.rollout
             .backward(head, tape, gates, None, gx, None, grads)?;
         Ok(rho)
+    }
+
+    /// A sample's robustness from its predicted `states` (`x̂_0 ..`) and, into `gx`
+    /// (overwritten), its gradient with respect to them scaled by `1 / M`.
+    fn rho_grad<const N: usize>(
+        &self,
+        states: &[[f32; NX]],
+        traj: &mut TrajectoryBuffers<NX, N, NS, CAP>,
+        gx: &mut [[f32; NX]],
+    ) -> Result<f32, AdaptError> {
+        gx.fill([0.0; NX]);
+        let scale = 1.0 / self.w.len() as f32;
+        Ok(robustness_grad(
+            self.formula,
+            self.signals,
+            self.history,
+            &states[1..],
+            self.mode,
+            scale,
+            traj,
+            gx,
+        )?)
     }
 }
 
