@@ -31,9 +31,15 @@ pub const M: usize = 4;
 pub type FwModel<'a, const NH: usize, const NE: usize> =
     Model<'a, MlpEncoder<'a, NP, NE>, NH, NE, CAP, NS, NT>;
 /// The controller state of a firmware model; with `S` checkpoints of `L` LSTM states in the
-/// back-propagation tape (see `tfstl::rollout::Tape`), by default none.
-pub type FwState<const NH: usize, const S: usize = 0, const L: usize = N> =
-    ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L>;
+/// back-propagation tape (see `tfstl::rollout::Tape`), by default none, and `G` (0 or 1) gate
+/// tapes of `W` steps (see `tfstl::rollout::GateTape`), by default none.
+pub type FwState<
+    const NH: usize,
+    const S: usize = 0,
+    const L: usize = N,
+    const G: usize = 0,
+    const W: usize = T,
+> = ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, 1, G, W>;
 /// Encoder scratch.
 pub type FwScratch<const NE: usize> = MlpEncoderTape<NE>;
 
@@ -96,8 +102,11 @@ pub mod h128 {
     pub const NH: usize = 128;
     /// Code size.
     pub const NE: usize = 16;
-    /// The controller state (a tape without checkpoints: the instruction count matters here).
-    pub type State = FwState<NH>;
+    /// The controller state: 2 checkpoints of segments of 28 LSTM states and the gates of the
+    /// last 27 steps (84 KB, against 56 KB for every state and no gates), so a backward pass
+    /// at t = 0 recomputes the gates of 27 steps of 54 (the first segment's and the step into
+    /// the second), against all 54.
+    pub type State = FwState<NH, 2, 28, 1, 27>;
     /// The blob, relative to the repository root. Trained: a parameter-vector-encoder
     /// NH = 128 blob (`coverage-h128-cnn.tfw` carries the CNN, which the MCU cannot run).
     pub const BLOB: &str = "weights/dev/coverage-h128-init.tfw";

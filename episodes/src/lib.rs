@@ -145,12 +145,13 @@ pub fn run_episode<
     const L: usize,
     const MT: usize,
     const G: usize,
+    const W: usize,
 >(
     model: &Model<'_, E, NH, NE, CAP, NS, NT>,
     ep: &Episode,
     input: &E::Input,
     scratch: &mut E::Scratch,
-    st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
+    st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
     probe: &mut P,
 ) -> Result<EpisodeResult, EpisodeError> {
     let k = ep.steps as usize;

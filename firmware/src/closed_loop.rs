@@ -93,10 +93,17 @@ fn milli(v: f32) -> i64 {
 }
 
 /// Runs variant `v` with the model, controller state and buffers in `static`s; never returns.
-pub fn run<const NH: usize, const NE: usize, const S: usize, const L: usize>(
+pub fn run<
+    const NH: usize,
+    const NE: usize,
+    const S: usize,
+    const L: usize,
+    const G: usize,
+    const W: usize,
+>(
     v: &Variant,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
-    st: &'static mut FwState<NH, S, L>,
+    st: &'static mut FwState<NH, S, L, G, W>,
     scratch: &'static mut FwScratch<NE>,
 ) -> ! {
     crate::stack::paint();
@@ -213,11 +220,18 @@ fn decode_into<const NH: usize, const NE: usize>(
 
 /// One episode (its own frame, not the decoder's).
 #[inline(never)]
-fn episode<const NH: usize, const NE: usize, const S: usize, const L: usize>(
+fn episode<
+    const NH: usize,
+    const NE: usize,
+    const S: usize,
+    const L: usize,
+    const G: usize,
+    const W: usize,
+>(
     model: &FwModel<'static, NH, NE>,
     ep: &Episode,
     scratch: &mut FwScratch<NE>,
-    st: &mut FwState<NH, S, L>,
+    st: &mut FwState<NH, S, L, G, W>,
     probe: &mut StepCounter<'_>,
 ) -> Result<tfstl_episodes::EpisodeResult, EpisodeError> {
     run_episode(model, ep, &[ep.x_cov], scratch, st, probe)

@@ -144,8 +144,10 @@ impl<const NH: usize, const NU: usize> Default for HeadState<NH, NU> {
 /// `MT` tapes (default 1) hold the last `MT` samples' rollouts from one estimate to the
 /// gradient that follows it, so with `MT ≥ M` an adaptation step runs no forward pass for its
 /// gradient (one tape, the firmware's choice, re-runs `M − 1` of them). `G` is 0 (recompute
-/// mode: the backward pass recomputes the LSTM gates) or `MT`: a [`GateTape`] beside each tape
-/// (full mode, `16 · NH · T` bytes each). Every choice gives the same bits.
+/// mode: the backward pass recomputes the LSTM gates) or `MT`: a [`GateTape`] of `W` steps
+/// beside each tape, `16 · NH · W` bytes each (full mode with the default `W = T`; with
+/// `W < T`, a window that a checkpointed tape refills segment by segment). Every choice gives
+/// the same bits.
 pub struct AdaptBuffers<
     const NX: usize,
     const NU: usize,
@@ -158,10 +160,11 @@ pub struct AdaptBuffers<
     const L: usize = N,
     const MT: usize = 1,
     const G: usize = 0,
+    const W: usize = T,
 > {
     /// Rollout tapes (with `S` checkpoints of segments of `L` LSTM states, see [`Tape`]).
     pub tapes: [Tape<NX, NU, NH, T, N, S, L>; MT],
-    gates: [GateTape<NH, T>; G],
+    gates: [GateTape<NH, W>; G],
     gx: [[f32; NX]; N],
     /// Trajectory → robustness buffers.
     pub traj: TrajectoryBuffers<NX, N, NS, CAP>,
@@ -179,7 +182,8 @@ impl<
     const L: usize,
     const MT: usize,
     const G: usize,
-> AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>
+    const W: usize,
+> AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>
 {
     const SHAPE_OK: () = assert!(
         MT > 0 && (G == 0 || G == MT),
@@ -215,7 +219,8 @@ impl<
     const L: usize,
     const MT: usize,
     const G: usize,
-> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>
+    const W: usize,
+> Default for AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>
 {
     fn default() -> Self {
         Self::new()
@@ -274,12 +279,12 @@ impl<
     }
 
     /// Sample `i`'s rollout onto `tape` (and `gates`).
-    fn roll<const N: usize, const S: usize, const L: usize>(
+    fn roll<const N: usize, const S: usize, const L: usize, const W: usize>(
         &self,
         head: Dense<'_, NH, NU>,
         i: usize,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
-        gates: Option<&mut GateTape<NH, T>>,
+        gates: Option<&mut GateTape<NH, W>>,
     ) -> Result<(), RolloutError> {
         let w = self.w.get(i).ok_or(RolloutError::LengthMismatch)?;
         let w = w.get(..self.steps).ok_or(RolloutError::TooManySteps)?;
@@ -295,11 +300,12 @@ impl<
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
         head: Dense<'_, NH, NU>,
         i: usize,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
     ) -> Result<usize, AdaptError> {
         let slot = i % MT;
         // `LOCK_STEP` samples and tapes from `slot` on (with one tape, never: this folds away).
@@ -348,10 +354,11 @@ impl<
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
     ) -> Result<f32, AdaptError> {
         self.check()?;
         let mut sum = 0.0f32;
@@ -386,11 +393,12 @@ impl<
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
-        gates: Option<&mut GateTape<NH, T>>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
+        gates: Option<&mut GateTape<NH, W>>,
         grad: &mut DenseParams<NH, NU>,
     ) -> Result<f32, AdaptError> {
         self.value_and_grad_from(head, buf, gates, grad, false)
@@ -407,11 +415,12 @@ impl<
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
-        mut gates: Option<&mut GateTape<NH, T>>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
+        mut gates: Option<&mut GateTape<NH, W>>,
         grad: &mut DenseParams<NH, NU>,
         held: bool,
     ) -> Result<f32, AdaptError> {
@@ -441,9 +450,9 @@ impl<
                 };
                 self.roll(head, i, &mut buf.tapes[slot], gt)?;
             }
-            let gt = match gates.as_deref() {
+            let gt = match gates.as_deref_mut() {
                 Some(g) => Some(g),
-                None => buf.gates.get(slot),
+                None => buf.gates.get_mut(slot),
             };
             let rho = self.backprop(
                 head,
@@ -475,10 +484,11 @@ impl<
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
         grad: &mut DenseParams<NH, NU>,
         held: bool,
     ) -> Result<f32, AdaptError> {
@@ -521,10 +531,17 @@ impl<
     /// Samples `g .. g + LOCK_STEP` on their tapes: rolled out in lock step (unless `held`),
     /// their robustness gradients, and one backward pass in lock step recording each one's
     /// control adjoints in `du`.
-    fn group<const N: usize, const S: usize, const L: usize, const MT: usize, const G: usize>(
+    fn group<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+        const W: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
         g: usize,
         held: bool,
         rho: &mut [f32; MT],
@@ -561,10 +578,17 @@ impl<
 
     /// Sample `i` alone on its tape: rolled out (unless `held`), its robustness gradient and
     /// a backward pass adding its head terms into `grad`.
-    fn one<const N: usize, const S: usize, const L: usize, const MT: usize, const G: usize>(
+    fn one<
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+        const W: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
-        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+        buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
         i: usize,
         held: bool,
         rho: &mut [f32; MT],
@@ -577,7 +601,7 @@ impl<
         rho[i] = self.backprop(
             head,
             &mut buf.tapes[i],
-            buf.gates.get(i),
+            buf.gates.get_mut(i),
             &mut buf.gx[..k + 1],
             &mut buf.traj,
             grad,
@@ -588,11 +612,11 @@ impl<
     /// One sample's robustness gradient on `tape` (into `gx`, `steps + 1` long) and its
     /// backward pass, adding its head terms into `grad` (`gates`: its gate tape in full mode);
     /// returns its ρ.
-    fn backprop<const N: usize, const S: usize, const L: usize>(
+    fn backprop<const N: usize, const S: usize, const L: usize, const W: usize>(
         &self,
         head: Dense<'_, NH, NU>,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
-        gates: Option<&GateTape<NH, T>>,
+        gates: Option<&mut GateTape<NH, W>>,
         gx: &mut [[f32; NX]],
         traj: &mut TrajectoryBuffers<NX, N, NS, CAP>,
         grad: &mut DenseParams<NH, NU>,
@@ -644,11 +668,12 @@ pub fn adapt<
     const L: usize,
     const MT: usize,
     const G: usize,
+    const W: usize,
 >(
     cfg: &AdaptConfig,
     est: &Estimate<'_, '_, D, NX, NU, NH, T, CAP, NS>,
     state: &mut HeadState<NH, NU>,
-    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+    buf: &mut AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
 ) -> Result<AdaptReport, AdaptError> {
     cfg.optimizer.check().map_err(AdaptError::Optimizer)?;
     let rho0 = est.value(state.head.view(), buf)?;

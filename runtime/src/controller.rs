@@ -21,7 +21,7 @@ use crate::nn::LstmState;
 use crate::policy::Policy;
 use crate::rng::Rng;
 use crate::robustness::{RobustnessError, robustness};
-use crate::rollout::{Rollout, Start};
+use crate::rollout::{GateTape, Rollout, Start};
 use crate::stl::{Formula, Mode, SignalSet};
 use core::fmt;
 
@@ -104,7 +104,7 @@ enum RngSlot {
 
 /// Mutable controller state, caller-owned (`static`-friendly): `T` steps per episode,
 /// `N = T + 1` states, up to `M` disturbance samples, `NS` signals, formulas of `CAP` nodes;
-/// the adaptation buffers' tape checkpoints `S`, `L`, tapes `MT` and gate tapes `G` (see
+/// the adaptation buffers' tape checkpoints `S`, `L`, tapes `MT` and gate tapes `G` of `W` steps (see
 /// [`AdaptBuffers`]: more tapes trade RAM for forward passes, never for different bits).
 pub struct ControllerState<
     const NX: usize,
@@ -119,6 +119,7 @@ pub struct ControllerState<
     const L: usize = N,
     const MT: usize = 1,
     const G: usize = 0,
+    const W: usize = T,
 > {
     ready: bool,
     t: usize,
@@ -130,7 +131,7 @@ pub struct ControllerState<
     w: [[[f32; NU]; T]; M],
     plan: [[f32; NU]; T],
     rng: RngSlot,
-    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G>,
+    buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
 }
 
 impl<
@@ -146,7 +147,8 @@ impl<
     const L: usize,
     const MT: usize,
     const G: usize,
-> ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>
+    const W: usize,
+> ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>
 {
     const SHAPE_OK: () = assert!(N == T + 1 && T > 0 && M > 0, "need T > 0, N = T + 1, M > 0");
 
@@ -207,7 +209,8 @@ impl<
     const L: usize,
     const MT: usize,
     const G: usize,
-> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>
+    const W: usize,
+> Default for ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>
 {
     fn default() -> Self {
         Self::new()
@@ -257,9 +260,10 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
         init: &LstmState<NH>,
         signals: &SignalSet<NS>,
         seed: u64,
@@ -285,9 +289,10 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
         tail: &[[f32; NX]],
     ) -> Result<f32, RobustnessError> {
         robustness(
@@ -310,9 +315,10 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
         x: &[f32; NX],
     ) -> Result<([f32; NU], StepReport), StepError> {
         if !st.ready {
@@ -352,7 +358,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
                             &zero,
                             None,
                             st.buf.tape(),
-                            None,
+                            None::<&mut GateTape<NH, 0>>,
                         )
                         .map_err(|e| StepError::Adapt(e.into()))?;
                     for k in 0..T {

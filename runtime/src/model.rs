@@ -262,10 +262,11 @@ impl<
         const L: usize,
         const MT: usize,
         const G: usize,
+        const W: usize,
     >(
         &self,
         ctl: &Controller<'_, '_, Bicycle, NX, NU, NH, CAP>,
-        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G>,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
         env: &[f32],
         input: &E::Input,
         x0: &[f32; NX],

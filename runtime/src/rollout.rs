@@ -179,23 +179,57 @@ impl<
     }
 }
 
-/// Gate activations of every LSTM step, for the full tape mode (`16 · NH · T` bytes).
+/// Gate activations of the last `W` LSTM steps, for the full tape mode (`16 · NH · W` bytes).
+///
+/// Step `k`'s gates live in slot `k % W`, tagged with `k`. With `W = T` every step of a
+/// rollout stays (the full tape: the backward pass recomputes no gate). With `W < T` the
+/// forward pass leaves the last `W` steps' gates, and a [`Tape`] with checkpoints refills the
+/// window with the gates of each segment it recomputes: with segments of `L ≤ W` states every
+/// backward step but one per segment finds its gates there, so only the steps before the last
+/// segment cost a gate evaluation — half those of the recompute mode for `S = 2`, in
+/// `(3 · L + S) · 8 · NH` bytes of states and gates. A step whose gates are not there is
+/// recomputed; every choice gives the same bits.
 #[derive(Clone, Debug)]
-pub struct GateTape<const NH: usize, const T: usize> {
-    /// `gates[k]`: the post-activation gates of the LSTM step that produced `s_k`.
-    pub gates: [Gates<NH>; T],
+pub struct GateTape<const NH: usize, const W: usize> {
+    gates: [Gates<NH>; W],
+    /// `tag[s]`: one more than the step whose gates slot `s` holds (0: none, so that an empty
+    /// tape is all zero bytes and a `static` of it lands in `.bss`).
+    tag: [usize; W],
 }
 
-impl<const NH: usize, const T: usize> GateTape<NH, T> {
-    /// All zeros (usable in a `static`).
+impl<const NH: usize, const W: usize> GateTape<NH, W> {
+    /// An empty tape (usable in a `static`).
     pub const fn new() -> Self {
         GateTape {
-            gates: [[[0.0; NH]; 4]; T],
+            gates: [[[0.0; NH]; 4]; W],
+            tag: [0; W],
         }
+    }
+
+    /// The post-activation gates of the LSTM step that produced `s_k`, if the tape holds them.
+    pub fn get(&self, k: usize) -> Option<&Gates<NH>> {
+        let s = k.checked_rem(W)?;
+        match self.tag.get(s) {
+            Some(&t) if t != 0 && t == k.wrapping_add(1) => self.gates.get(s),
+            _ => None,
+        }
+    }
+
+    /// The slot for step `k`'s gates, tagged with `k` (`None` for `W = 0`).
+    fn slot(&mut self, k: usize) -> Option<&mut Gates<NH>> {
+        let s = k.checked_rem(W)?;
+        let (t, g) = (self.tag.get_mut(s)?, self.gates.get_mut(s)?);
+        *t = k.wrapping_add(1);
+        Some(g)
+    }
+
+    /// Forgets every step.
+    fn clear(&mut self) {
+        self.tag = [0; W];
     }
 }
 
-impl<const NH: usize, const T: usize> Default for GateTape<NH, T> {
+impl<const NH: usize, const W: usize> Default for GateTape<NH, W> {
     fn default() -> Self {
         Self::new()
     }
@@ -293,14 +327,20 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
 {
     /// Unrolls `w.len()` steps from `start` under disturbances `w` with head `head`, recording
     /// the tape (and the gates, in full mode).
-    pub fn forward<const T: usize, const N: usize, const S: usize, const L: usize>(
+    pub fn forward<
+        const T: usize,
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const W: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
         start: Start<'_, NX, NH>,
         w: &[[f32; NU]],
         teacher: Option<&Teacher<'_, NX>>,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
-        mut gates: Option<&mut GateTape<NH, T>>,
+        mut gates: Option<&mut GateTape<NH, W>>,
     ) -> Result<(), RolloutError> {
         let steps = w.len();
         if steps > T || teacher.is_some_and(|t| t.states.len() < steps) {
@@ -316,12 +356,15 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         tape.prefix = prefix;
         tape.record(tape.first(), &cur);
         tape.x[0] = x0;
+        if let Some(gt) = gates.as_deref_mut() {
+            gt.clear();
+        }
         for k in 0..steps {
             let src = *teacher.and_then(|t| t.source(k)).unwrap_or(&tape.x[k]);
             if k > 0 || prefix {
                 let xin = self.policy.input.apply(&src);
-                let g = match gates.as_deref_mut() {
-                    Some(gt) => &mut gt.gates[k],
+                let g = match gates.as_deref_mut().and_then(|gt| gt.slot(k)) {
+                    Some(g) => g,
                     None => &mut scratch,
                 };
                 let mut next = LstmState::zeros();
@@ -348,6 +391,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         const N: usize,
         const S: usize,
         const L: usize,
+        const W: usize,
         const B: usize,
     >(
         &self,
@@ -355,7 +399,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         start: Start<'_, NX, NH>,
         w: [&[[f32; NU]]; B],
         mut tapes: [&mut Tape<NX, NU, NH, T, N, S, L>; B],
-        mut gates: Option<[&mut GateTape<NH, T>; B]>,
+        mut gates: Option<[&mut GateTape<NH, W>; B]>,
     ) -> Result<(), RolloutError> {
         let steps = w.first().map_or(0, |w| w.len());
         if w.iter().any(|w| w.len() != steps) {
@@ -377,16 +421,21 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             tape.record(tape.first(), c);
             tape.x[0] = x0;
         }
+        for gt in gates.iter_mut().flatten() {
+            gt.clear();
+        }
         for k in 0..steps {
             if k > 0 || prefix {
                 let xin: [[f32; NX]; B] =
                     core::array::from_fn(|b| self.policy.input.apply(&tapes[b].x[k]));
                 let mut next = [LstmState::<NH>::zeros(); B];
                 {
-                    let mut g: [&mut Gates<NH>; B] = match gates.as_mut() {
-                        Some(gt) => gt.each_mut().map(|t| &mut t.gates[k]),
-                        None => scratch.each_mut(),
-                    };
+                    let mut g: [&mut Gates<NH>; B] = scratch.each_mut();
+                    for (slot, gt) in g.iter_mut().zip(gates.iter_mut().flatten()) {
+                        if let Some(s) = gt.slot(k) {
+                            *slot = s;
+                        }
+                    }
                     lstm.step_many(&xin.each_ref(), &cur.each_ref(), &mut next, &mut g);
                 }
                 for (tape, n) in tapes.iter_mut().zip(&next) {
@@ -412,14 +461,22 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
     /// (optional) is a loss adjoint on the commanded control `u_k`. Parameter gradients are
     /// accumulated into `grads`. Returns the adjoint of the initial LSTM state for a rollout
     /// started with [`Start::Initial`] (zero otherwise). `gates` must be the gate tape of the
-    /// forward pass in full mode, `None` in recompute mode; the gradients are bit-identical.
+    /// forward pass (full mode, or a window of it), `None` in recompute mode: gates it does not
+    /// hold are recomputed, and the gradients are bit-identical either way.
     ///
-    /// A tape with checkpoints is left holding its first segment (recomputed on the way back).
-    pub fn backward<const T: usize, const N: usize, const S: usize, const L: usize>(
+    /// A tape with checkpoints is left holding its first segment (recomputed on the way back,
+    /// its gates into the window of `gates`).
+    pub fn backward<
+        const T: usize,
+        const N: usize,
+        const S: usize,
+        const L: usize,
+        const W: usize,
+    >(
         &self,
         head: Dense<'_, NH, NU>,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
-        gates: Option<&GateTape<NH, T>>,
+        mut gates: Option<&mut GateTape<NH, W>>,
         teacher: Option<&Teacher<'_, NX>>,
         gx: &mut [[f32; NX]],
         gu: Option<&[[f32; NU]]>,
@@ -440,6 +497,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             // state k + 1 is then held too, or is the next segment's checkpoint.
             self.hold(
                 tape,
+                gates.as_deref_mut(),
                 teacher,
                 if lstm_step { k } else { k + 1 },
                 &mut regates,
@@ -476,8 +534,8 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     return Err(RolloutError::LengthMismatch);
                 };
                 let xin = self.policy.input.apply(&src);
-                let g = match gates {
-                    Some(gt) => &gt.gates[k],
+                let g = match gates.as_deref().and_then(|gt| gt.get(k)) {
+                    Some(g) => g,
                     None => {
                         lstm.gates(&xin, &prev.h, &mut regates);
                         &regates
@@ -508,7 +566,8 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         Ok(if tape.prefix { d } else { LstmState::zeros() })
     }
     /// [`Rollout::backward`] of `B` rollouts in lock step, in full mode (`gates[b]`: the gate
-    /// tape of `tapes[b]`'s forward pass), without a teacher or control adjoints: each step's
+    /// tape of `tapes[b]`'s forward pass; gates it lacks are recomputed), without checkpoints,
+    /// a teacher or control adjoints: each step's
     /// transposed products take the LSTM weights once for all `B` ([`crate::nn::Lstm::vjp_many`]).
     /// Head gradients are not accumulated here: `du[b][k]` receives the adjoint of the commanded
     /// control `u_k` that [`Policy::control_vjp`] takes, so a caller can add the head terms in
@@ -518,12 +577,13 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         const N: usize,
         const S: usize,
         const L: usize,
+        const W: usize,
         const B: usize,
     >(
         &self,
         head: Dense<'_, NH, NU>,
         mut tapes: [&mut Tape<NX, NU, NH, T, N, S, L>; B],
-        gates: [&GateTape<NH, T>; B],
+        gates: [&GateTape<NH, W>; B],
         mut gx: [&mut [[f32; NX]]; B],
         du: [&mut [[f32; NU]]; B],
     ) -> Result<(), RolloutError> {
@@ -542,10 +602,17 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
         let mut d = [LstmState::<NH>::zeros(); B];
         let mut dz: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
         let mut regates: Gates<NH> = [[0.0; NH]; 4];
+        let mut own: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
         for k in (0..steps).rev() {
             let lstm_step = k > 0 || prefix;
             for tape in tapes.iter_mut() {
-                self.hold(tape, None, if lstm_step { k } else { k + 1 }, &mut regates);
+                self.hold(
+                    tape,
+                    None::<&mut GateTape<NH, W>>,
+                    None,
+                    if lstm_step { k } else { k + 1 },
+                    &mut regates,
+                );
             }
             let view: [&Tape<NX, NU, NH, T, N, S, L>; B] = tapes.each_ref().map(|t| &**t);
             let mut dsrc_total = [[0.0f32; NX]; B];
@@ -574,7 +641,14 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     prev[b] = p;
                     cur_c[b] = &c.c;
                 }
-                let g: [&Gates<NH>; B] = gates.map(|gt| &gt.gates[k]);
+                for b in 0..B {
+                    if gates[b].get(k).is_none() {
+                        let xin = self.policy.input.apply(&view[b].x[k]);
+                        lstm.gates(&xin, &prev[b].h, &mut own[b]);
+                    }
+                }
+                let g: [&Gates<NH>; B] =
+                    core::array::from_fn(|b| gates[b].get(k).unwrap_or(&own[b]));
                 let mut dxin = [[0.0f32; NX]; B];
                 lstm.vjp_many(
                     &prev,
@@ -624,11 +698,12 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
     }
 
     /// Makes the tape hold the segment of LSTM state `i`, recomputing it from its checkpoint
-    /// when needed (the same `Lstm::step` as the forward pass: the same bits; `scratch` takes
-    /// the gates).
-    fn hold<const T: usize, const N: usize, const S: usize, const L: usize>(
+    /// when needed (the same `Lstm::step` as the forward pass: the same bits; the gates go to
+    /// `gates`' window, or to `scratch`).
+    fn hold<const T: usize, const N: usize, const S: usize, const L: usize, const W: usize>(
         &self,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+        mut gates: Option<&mut GateTape<NH, W>>,
         teacher: Option<&Teacher<'_, NX>>,
         i: usize,
         scratch: &mut Gates<NH>,
@@ -653,7 +728,11 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     .and_then(|t| t.source(n - 1))
                     .unwrap_or(&tape.x[n - 1]);
                 let xin = self.policy.input.apply(src);
-                self.policy.lstm.step(&xin, &prev, slot, scratch);
+                let g = match gates.as_deref_mut().and_then(|gt| gt.slot(n - 1)) {
+                    Some(g) => g,
+                    None => &mut *scratch,
+                };
+                self.policy.lstm.step(&xin, &prev, slot, g);
                 prev = *slot;
             } else {
                 *slot = prev;

@@ -181,6 +181,12 @@ fn full_and_recompute_tapes_give_identical_gradients() {
             checkpointed::<4, 4>(&est, &w, true),
             checkpointed::<2, 7>(&est, &w, false),
             checkpointed::<1, 13>(&est, &w, true),
+            windowed::<0, N, 4>(&est, &w),
+            windowed::<0, N, T>(&est, &w),
+            windowed::<2, 7, 7>(&est, &w),
+            windowed::<3, 5, 5>(&est, &w),
+            windowed::<5, 3, 2>(&est, &w),
+            windowed::<13, 1, 1>(&est, &w),
         ] {
             assert_eq!(r.to_bits(), r1.to_bits());
             assert_eq!(g, bits(&g1));
@@ -218,15 +224,42 @@ fn checkpointed<const S: usize, const L: usize>(
     out.swap_remove(0)
 }
 
+/// [`checkpointed`] with a gate tape of `W` steps in the buffers (the firmware's layout).
+fn windowed<const S: usize, const L: usize, const W: usize>(
+    est: &Estimate<'_, '_, Bicycle, NX, NU, NH, T, CAP, NS>,
+    w: &Weights,
+) -> (f32, Vec<u32>) {
+    let mut buf = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, S, L, 1, 1, W>::new());
+    let mut out = Vec::new();
+    for _ in 0..2 {
+        let mut g = DenseParams::zeros();
+        let r = est
+            .value_and_grad(w.head.view(), &mut buf, None, &mut g)
+            .unwrap();
+        out.push((r, bits(&g)));
+    }
+    assert_eq!(out[0].0.to_bits(), out[1].0.to_bits());
+    assert_eq!(out[0].1, out[1].1);
+    out.swap_remove(0)
+}
+
 /// All parameter gradients (LSTM, head, initial state, start-state adjoint) of a teacher-forced
-/// rollout from the initial state through a tape with `S` checkpoints of `L` states, as bits.
-fn training_grad_bits<const S: usize, const L: usize>(
+/// rollout from the initial state through a tape with `S` checkpoints of `L` states (and, for
+/// `W > 0`, a gate tape of the last `W` steps), as bits.
+fn training_grad_bits<const S: usize, const L: usize, const W: usize>(
     tr: &Training,
     init: &LstmState<NH>,
 ) -> Vec<u32> {
     let policy = tr.w.policy();
     let mut tape = Box::new(Tape::<NX, NU, NH, T, N, S, L>::new());
-    let (r, teacher) = tr.record(&policy, &tr.w.head, init, &mut tape);
+    let mut gates = Box::new(GateTape::<NH, W>::new());
+    let (r, teacher) = tr.record(
+        &policy,
+        &tr.w.head,
+        init,
+        &mut tape,
+        (W > 0).then_some(&mut *gates),
+    );
     let mut gx: Vec<[f32; NX]> = (0..=T).map(|k| [0.1 * k as f32, -0.2, 0.05, 0.3]).collect();
     let gu: Vec<[f32; NU]> = (0..T).map(|k| [0.01 * k as f32, -0.02]).collect();
     let mut gl = Box::new(LstmParams::<NX, NH>::zeros());
@@ -235,7 +268,7 @@ fn training_grad_bits<const S: usize, const L: usize>(
         .backward(
             tr.w.head.view(),
             &mut tape,
-            None,
+            (W > 0).then_some(&mut *gates),
             Some(&teacher),
             &mut gx,
             Some(&gu),
@@ -258,11 +291,19 @@ fn training_grad_bits<const S: usize, const L: usize>(
 fn checkpointed_tapes_give_identical_training_gradients() {
     let tr = Training::new();
     let init = lstm_state(31);
-    let want = training_grad_bits::<0, N>(&tr, &init);
-    assert_eq!(training_grad_bits::<13, 1>(&tr, &init), want);
-    assert_eq!(training_grad_bits::<7, 2>(&tr, &init), want);
-    assert_eq!(training_grad_bits::<3, 5>(&tr, &init), want);
-    assert_eq!(training_grad_bits::<2, 8>(&tr, &init), want);
+    let want = training_grad_bits::<0, N, 0>(&tr, &init);
+    assert_eq!(training_grad_bits::<13, 1, 0>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<7, 2, 0>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<3, 5, 0>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<2, 8, 0>(&tr, &init), want);
+    // Gate tapes: full, and windows shorter than, equal to and longer than a segment.
+    assert_eq!(training_grad_bits::<0, N, T>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<0, N, 5>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<3, 5, 5>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<2, 7, 7>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<3, 5, 3>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<2, 8, 11>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<13, 1, 1>(&tr, &init), want);
 }
 
 /// A training-style loss over a rollout from the initial state, with teacher forcing:
@@ -292,12 +333,13 @@ impl Training {
 
     /// Records the teacher-forced rollout from `init` with `policy` and `head` on `tape`;
     /// returns the closed loop and the teacher for the backward pass.
-    fn record<'p, 'w, const S: usize, const L: usize>(
+    fn record<'p, 'w, const S: usize, const L: usize, const W: usize>(
         &'p self,
         policy: &'p Policy<'w, NX, NU, NH>,
         head: &DenseParams<NH, NU>,
         init: &LstmState<NH>,
         tape: &mut Tape<NX, NU, NH, T, N, S, L>,
+        gates: Option<&mut GateTape<NH, W>>,
     ) -> (Rollout<'p, 'w, Bicycle, NX, NU, NH>, Teacher<'p, NX>) {
         let r = Rollout {
             policy,
@@ -311,7 +353,7 @@ impl Training {
             x: self.demo[0],
             init,
         };
-        r.forward(head.view(), start, &self.dist, Some(&teacher), tape, None)
+        r.forward(head.view(), start, &self.dist, Some(&teacher), tape, gates)
             .unwrap();
         (r, teacher)
     }
@@ -330,7 +372,8 @@ impl Training {
         let mut policy = self.w.policy();
         policy.lstm = lstm.view();
         let mut tape = Box::new(Tape::<NX, NU, NH, T, N>::new());
-        let (r, teacher) = self.record(&policy, head, init, &mut tape);
+        let (r, teacher) =
+            self.record(&policy, head, init, &mut tape, None::<&mut GateTape<NH, 0>>);
         let mode = Mode::Smooth { beta: 3.0 };
         let mut buf = Box::new(TrajectoryBuffers::<NX, N, NS, CAP>::new());
         let pred = &tape.states()[1..];
@@ -378,7 +421,7 @@ impl Training {
                 .backward(
                     head.view(),
                     &mut tape,
-                    None,
+                    None::<&mut GateTape<NH, 0>>,
                     Some(&teacher),
                     &mut gx,
                     Some(&gu),
@@ -510,8 +553,8 @@ fn lock_step_rollouts_are_the_single_ones() {
                 .unwrap();
             assert_eq!(tape_bits(&many[b]), tape_bits(&one), "sample {b}");
             let gb = |g: &GateTape<NH, T>| -> Vec<u32> {
-                g.gates
-                    .iter()
+                (0..T)
+                    .filter_map(|k| g.get(k))
                     .flatten()
                     .flatten()
                     .map(|x| x.to_bits())
@@ -524,12 +567,25 @@ fn lock_step_rollouts_are_the_single_ones() {
         let [c0, c1, c2, c3] = &mut ck[..] else {
             unreachable!()
         };
-        ro.forward_many(w.head.view(), start, ws, [c0, c1, c2, c3], None)
-            .unwrap();
+        ro.forward_many(
+            w.head.view(),
+            start,
+            ws,
+            [c0, c1, c2, c3],
+            None::<[&mut GateTape<NH, 0>; 4]>,
+        )
+        .unwrap();
         for b in 0..4 {
             let mut one = Tape::<NX, NU, NH, T, N, 5, 3>::new();
-            ro.forward(w.head.view(), start, ws[b], None, &mut one, None)
-                .unwrap();
+            ro.forward(
+                w.head.view(),
+                start,
+                ws[b],
+                None,
+                &mut one,
+                None::<&mut GateTape<NH, 0>>,
+            )
+            .unwrap();
             assert_eq!(ck[b].states(), one.states(), "checkpointed sample {b}");
         }
     }
@@ -541,7 +597,7 @@ fn lock_step_rollouts_are_the_single_ones() {
         starts[0],
         [&dist[0][..3], &dist[1][..4]],
         [a, b],
-        None,
+        None::<[&mut GateTape<NH, 0>; 2]>,
     );
     assert_eq!(err, Err(tfstl::rollout::RolloutError::LengthMismatch));
 }
@@ -703,7 +759,7 @@ fn backward_many_is_backward_per_rollout() {
             r.backward(
                 w.head.view(),
                 &mut tapes[b],
-                Some(&gates[b]),
+                Some(&mut gates[b]),
                 None,
                 &mut want_gx[b],
                 None,

@@ -11,7 +11,7 @@ use tfstl::controller::{ControllerState, Strategy};
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::{PaperCnn, PaperCnnScratch};
 use tfstl::nn::LstmState;
-use tfstl::rollout::{Rollout, Start, Tape};
+use tfstl::rollout::{GateTape, Rollout, Start, Tape};
 use tfstl::weights::{AlignedBlob, decode};
 use tfstl_tools::convert::{ConvertOptions, InputFormat, convert};
 use tfstl_tools::tfw::{HOST_CAP, HOST_NS, HOST_NT};
@@ -154,7 +154,7 @@ fn rollout_forward_matches_pytorch_with_and_without_disturbance() {
                 &w,
                 None,
                 &mut tape,
-                None,
+                None::<&mut GateTape<128, 0>>,
             )
             .unwrap();
         for (k, x) in tape.states().iter().enumerate() {

@@ -15,7 +15,7 @@ use tfstl::dynamics::Dynamics;
 use tfstl::model::{NU, NX};
 use tfstl::nn::LstmState;
 use tfstl::robustness::{RobustnessError, TrajectoryBuffers, robustness, robustness_grad};
-use tfstl::rollout::{Rollout, RolloutError, Start, Tape};
+use tfstl::rollout::{GateTape, Rollout, RolloutError, Start, Tape};
 use tfstl::stl::{Formula, Mode, SignalSet};
 
 /// L-BFGS iterations per control step at most (the paper's budget).
@@ -243,7 +243,7 @@ impl<D: Dynamics<NX, NU>, const NH: usize, const CAP: usize, const NS: usize>
                     &zero,
                     None,
                     &mut st.tape,
-                    None,
+                    None::<&mut GateTape<NH, 0>>,
                 )
                 .map_err(BaselineError::Rollout)?;
             st.plan.clear();

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 use tfstl::model::{ModelConfig, ModelParams, NU, NX};
 use tfstl::nn::{LstmState, ParamSet};
 use tfstl::robustness::{TrajectoryBuffers, robustness};
-use tfstl::rollout::{Rollout, Start, Tape};
+use tfstl::rollout::{GateTape, Rollout, Start, Tape};
 use tfstl::stl::{Mode, SignalSet};
 
 /// Control steps of the rollouts (the coverage task's horizon).
@@ -386,7 +386,7 @@ pub fn robustness_of<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
                         w,
                         None,
                         &mut roll,
-                        None,
+                        None::<&mut GateTape<NH, 0>>,
                     )
                     .map_err(ObjectiveError::from)?;
                     let rho = robustness(

@@ -315,7 +315,7 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         let d_init = r.backward(
             head,
             &mut s.tape,
-            Some(&s.gates),
+            Some(&mut s.gates),
             None,
             gx,
             gu,
@@ -395,7 +395,7 @@ impl<const NH: usize, const NE: usize, const CAP: usize> Core<'_, '_, NH, NE, CA
         let d_init = r.backward(
             head,
             &mut s.tape,
-            Some(&s.gates),
+            Some(&mut s.gates),
             Some(&teacher),
             &mut s.gx[..k + 1],
             Some(&s.gu[..k]),
