@@ -183,11 +183,12 @@ impl<
 ///
 /// Step `k`'s gates live in slot `k % W`, tagged with `k`. With `W = T` every step of a
 /// rollout stays (the full tape: the backward pass recomputes no gate). With `W < T` the
-/// forward pass leaves the last `W` steps' gates, and a [`Tape`] with checkpoints refills the
-/// window with the gates of each segment it recomputes: with segments of `L ≤ W` states every
-/// backward step but one per segment finds its gates there, so only the steps before the last
-/// segment cost a gate evaluation — half those of the recompute mode for `S = 2`, in
-/// `(3 · L + S) · 8 · NH` bytes of states and gates. A step whose gates are not there is
+/// forward pass leaves the gates of the last `W` steps. Beside a [`Tape`] with checkpoints,
+/// the backward pass rebuilds a segment's LSTM states from the gates the window holds with
+/// the cell update alone (no products), and recomputes the other steps' gates into the window
+/// as it goes, so only the steps before the window cost a gate evaluation: for NH = 128,
+/// T = 55, segments of 8 and 34 gate steps recompute 20 of 54 gate evaluations, in 85 KB
+/// (every state and no gates: all 54, in 56 KB). A step whose gates are not there is
 /// recomputed; every choice gives the same bits.
 #[derive(Clone, Debug)]
 pub struct GateTape<const NH: usize, const W: usize> {
@@ -724,15 +725,21 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                 break;
             };
             if n > first {
-                let src = teacher
-                    .and_then(|t| t.source(n - 1))
-                    .unwrap_or(&tape.x[n - 1]);
-                let xin = self.policy.input.apply(src);
-                let g = match gates.as_deref_mut().and_then(|gt| gt.slot(n - 1)) {
-                    Some(g) => g,
-                    None => &mut *scratch,
-                };
-                self.policy.lstm.step(&xin, &prev, slot, g);
+                let lstm = &self.policy.lstm;
+                if let Some(g) = gates.as_deref().and_then(|gt| gt.get(n - 1)) {
+                    // The gates are there: the cell update alone gives the state.
+                    lstm.step_with_gates(g, &prev, slot);
+                } else {
+                    let src = teacher
+                        .and_then(|t| t.source(n - 1))
+                        .unwrap_or(&tape.x[n - 1]);
+                    let xin = self.policy.input.apply(src);
+                    let g = match gates.as_deref_mut().and_then(|gt| gt.slot(n - 1)) {
+                        Some(g) => g,
+                        None => &mut *scratch,
+                    };
+                    lstm.step(&xin, &prev, slot, g);
+                }
                 prev = *slot;
             } else {
                 *slot = prev;

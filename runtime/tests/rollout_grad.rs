@@ -187,6 +187,8 @@ fn full_and_recompute_tapes_give_identical_gradients() {
             windowed::<3, 5, 5>(&est, &w),
             windowed::<5, 3, 2>(&est, &w),
             windowed::<13, 1, 1>(&est, &w),
+            windowed::<5, 3, 8>(&est, &w),
+            windowed::<7, 2, 9>(&est, &w),
         ] {
             assert_eq!(r.to_bits(), r1.to_bits());
             assert_eq!(g, bits(&g1));
@@ -304,6 +306,7 @@ fn checkpointed_tapes_give_identical_training_gradients() {
     assert_eq!(training_grad_bits::<3, 5, 3>(&tr, &init), want);
     assert_eq!(training_grad_bits::<2, 8, 11>(&tr, &init), want);
     assert_eq!(training_grad_bits::<13, 1, 1>(&tr, &init), want);
+    assert_eq!(training_grad_bits::<5, 3, 8>(&tr, &init), want);
 }
 
 /// A training-style loss over a rollout from the initial state, with teacher forcing:

@@ -11,14 +11,17 @@ use tfstl::dynamics::Dynamics;
 use tfstl::encoder::MlpEncoder;
 use tfstl::nn::{Gates, LstmState};
 use tfstl::rng::Rng;
-use tfstl::rollout::{Grads, Rollout, Start, Tape};
-use tfstl_episodes::fixed::h128::{NE, NH};
+use tfstl::rollout::{GateTape, Grads, Rollout, Start, Tape};
+use tfstl_episodes::fixed::h128::{CKPT, GATE_STEPS, NE, NH, SEG};
 use tfstl_episodes::fixed::{CAP, N, NP, NS, NT, T};
 use tfstl_firmware::blobs;
 use tfstl_firmware::board::Clock;
 
 static TAPE: ConstStaticCell<Tape<4, 2, NH, T, N>> = ConstStaticCell::new(Tape::new());
 static GX: ConstStaticCell<[[f32; 4]; N]> = ConstStaticCell::new([[0.0; 4]; N]);
+/// The closed-loop firmware's tape: checkpoints, and the gates of the last steps.
+static TAPE_W: ConstStaticCell<Tape<4, 2, NH, T, N, CKPT, SEG>> = ConstStaticCell::new(Tape::new());
+static GATES_W: ConstStaticCell<GateTape<NH, GATE_STEPS>> = ConstStaticCell::new(GateTape::new());
 
 /// Instructions of `f`, run `reps` times, per run.
 fn count(clock: &Clock, name: &str, reps: u32, mut f: impl FnMut()) {
@@ -106,7 +109,8 @@ fn main() -> ! {
     let w = [[0.01f32, 0.001]; T];
     let st = s;
     count(&clock, "rollout_forward_55", 1, || {
-        let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, None);
+        let none = None::<&mut GateTape<NH, 0>>;
+        let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, none);
     });
     for (k, g) in gx.iter_mut().enumerate() {
         *g = [0.01 * k as f32, 0.0, 0.0, 0.001];
@@ -116,7 +120,30 @@ fn main() -> ! {
         let _ = ro.backward(
             head,
             tape,
+            None::<&mut GateTape<NH, 0>>,
             None,
+            &mut gx[..],
+            None,
+            Grads {
+                head: Some(&mut hg),
+                lstm: None,
+            },
+        );
+    });
+    // The same rollout and backward pass through the closed-loop firmware's tape.
+    let (tape_w, gates_w) = (TAPE_W.take(), GATES_W.take());
+    count(&clock, "rollout_forward_55_window", 1, || {
+        let start = Start::Cached { x, state: &st };
+        let _ = ro.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
+    });
+    for (k, g) in gx.iter_mut().enumerate() {
+        *g = [0.01 * k as f32, 0.0, 0.0, 0.001];
+    }
+    count(&clock, "rollout_backward_55_window", 1, || {
+        let _ = ro.backward(
+            head,
+            tape_w,
+            Some(&mut *gates_w),
             None,
             &mut gx[..],
             None,

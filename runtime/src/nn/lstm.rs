@@ -109,6 +109,13 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
         }
     }
 
+    /// The step from `s` whose post-activation gates are `gates` (as [`Lstm::step`] left
+    /// them) without the products: the cell update alone, the same bits as that step's `out`.
+    #[inline]
+    pub fn step_with_gates(&self, gates: &Gates<NH>, s: &LstmState<NH>, out: &mut LstmState<NH>) {
+        cell(gates, &s.c, &mut out.h, &mut out.c);
+    }
+
     /// One step `(x, s) → out`, storing the post-activation gates in `gates` (keep them for a
     /// full tape, or pass a scratch and recompute them later with [`Lstm::gates`]).
     #[inline]
