@@ -32,13 +32,14 @@ pub type FwModel<'a, const NH: usize, const NE: usize> =
     Model<'a, MlpEncoder<'a, NP, NE>, NH, NE, CAP, NS, NT>;
 /// The controller state of a firmware model; with `S` checkpoints of `L` LSTM states in the
 /// back-propagation tape (see `tfstl::rollout::Tape`), by default none, and `G` (0 or 1) gate
-/// tapes of `W` steps (see `tfstl::rollout::GateTape`), by default none.
+/// tapes of `W` steps (see `tfstl::rollout::GateTape`), by default none (and `W = 0`, so the
+/// gate tape's code paths fold away).
 pub type FwState<
     const NH: usize,
     const S: usize = 0,
     const L: usize = N,
     const G: usize = 0,
-    const W: usize = T,
+    const W: usize = 0,
 > = ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, 1, G, W>;
 /// Encoder scratch.
 pub type FwScratch<const NE: usize> = MlpEncoderTape<NE>;
