@@ -18,9 +18,12 @@
 //! the gates during the backward pass — for the paper's NH = 128, T = 55 the whole tape is
 //! ≈ 59.6 KB. A [`Tape`] with checkpoints keeps the LSTM states of one segment only and
 //! recomputes the others from their first state (the same bits again, for one more LSTM step
-//! per backward step): the NH = 32 firmware's tape is 6.1 KB instead of 16.6 KB. The LSTM
-//! inputs and the applied controls are not stored: the backward pass recomputes them from the
-//! states, controls and disturbances with the forward pass's code.
+//! per backward step): the NH = 32 firmware's tape is 6.1 KB instead of 16.6 KB. In between, a
+//! [`GateTape`] of the last `W < T` steps beside a checkpointed tape spares the gate
+//! evaluations of those steps, and rebuilds their states without products: the NH = 128
+//! firmware's 85 KB recompute 20 of 54 gate evaluations per backward pass. The LSTM inputs and
+//! the applied controls are not stored: the backward pass recomputes them from the states,
+//! controls and disturbances with the forward pass's code.
 
 use crate::dynamics::Dynamics;
 use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState};
@@ -179,7 +182,8 @@ impl<
     }
 }
 
-/// Gate activations of the last `W` LSTM steps, for the full tape mode (`16 · NH · W` bytes).
+/// Gate activations of the last `W` LSTM steps, for the full tape mode (`16 · NH · W` bytes
+/// and a tag per step).
 ///
 /// Step `k`'s gates live in slot `k % W`, tagged with `k`. With `W = T` every step of a
 /// rollout stays (the full tape: the backward pass recomputes no gate). With `W < T` the
