@@ -212,18 +212,10 @@ fn checkpointed<const S: usize, const L: usize>(
 ) -> (f32, Vec<u32>) {
     let mut buf = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, S, L>::new());
     let mut gates = Box::new(GateTape::<NH, T>::new());
-    let mut out = Vec::new();
-    for _ in 0..2 {
-        let mut g = DenseParams::zeros();
+    twice(|g| {
         let gt = full.then_some(&mut *gates);
-        let r = est
-            .value_and_grad(w.head.view(), &mut buf, gt, &mut g)
-            .unwrap();
-        out.push((r, bits(&g)));
-    }
-    assert_eq!(out[0].0.to_bits(), out[1].0.to_bits());
-    assert_eq!(out[0].1, out[1].1);
-    out.swap_remove(0)
+        est.value_and_grad(w.head.view(), &mut buf, gt, g).unwrap()
+    })
 }
 
 /// [`checkpointed`] with a gate tape of `W` steps in the buffers (the firmware's layout).
@@ -232,12 +224,19 @@ fn windowed<const S: usize, const L: usize, const W: usize>(
     w: &Weights,
 ) -> (f32, Vec<u32>) {
     let mut buf = Box::new(AdaptBuffers::<NX, NU, NH, T, N, NS, CAP, S, L, 1, 1, W>::new());
+    twice(|g| {
+        est.value_and_grad(w.head.view(), &mut buf, None, g)
+            .unwrap()
+    })
+}
+
+/// `run` twice (into a zeroed head gradient each time): its value and gradient bits, which
+/// must agree between the runs.
+fn twice(mut run: impl FnMut(&mut DenseParams<NH, NU>) -> f32) -> (f32, Vec<u32>) {
     let mut out = Vec::new();
     for _ in 0..2 {
         let mut g = DenseParams::zeros();
-        let r = est
-            .value_and_grad(w.head.view(), &mut buf, None, &mut g)
-            .unwrap();
+        let r = run(&mut g);
         out.push((r, bits(&g)));
     }
     assert_eq!(out[0].0.to_bits(), out[1].0.to_bits());
