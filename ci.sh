@@ -80,4 +80,10 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
   --weights weights/dev/coverage-h128-init.tfw --strategies tf,tfstar1 --samples 1 \
   --flash-kib 1024 --ram-kib 128 --snapshot firmware/footprint-h128.txt
 
+step "firmware h128 with every step's gates (h128-full-gates): host = target, TF*-3 at M = 1 within 500 ms, RAM <= 192 KiB"
+timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
+  --weights weights/dev/coverage-h128-init.tfw --firmware-features h128-full-gates \
+  --strategies tf,tfstar1,tfstar3 --samples 1 \
+  --flash-kib 1024 --ram-kib 192 --snapshot firmware/footprint-h128-full-gates.txt
+
 printf '\nci.sh: all green in %ss\n' "$(( $(date +%s) - start ))"

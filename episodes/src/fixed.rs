@@ -104,15 +104,21 @@ pub mod h128 {
     /// Code size.
     pub const NE: usize = 16;
     /// The controller state: a tape of 7 checkpoints and segments of 8 LSTM states, and the
-    /// gates of the last 34 steps (85 KB, against 56 KB for every state and no gates), so a
-    /// backward pass at t = 0 recomputes the gates of 20 steps of 54, against all 54.
+    /// gates of the last 34 steps (85 KB, against 56 KB for every state and no gates, so that
+    /// the firmware fits 128 KiB of RAM), so a backward pass at t = 0 recomputes the gates of
+    /// 20 steps of 54, against all 54. With the feature `h128-full-gates` the gates of every
+    /// step (125 KB; about 165 KiB of RAM in all): no backward pass recomputes a gate.
     pub type State = FwState<NH, CKPT, SEG, 1, GATE_STEPS>;
     /// Checkpoints of the tape.
     pub const CKPT: usize = 7;
     /// LSTM states per segment of the tape.
     pub const SEG: usize = 8;
     /// Steps of the gate tape.
-    pub const GATE_STEPS: usize = 34;
+    pub const GATE_STEPS: usize = if cfg!(feature = "h128-full-gates") {
+        T - 1
+    } else {
+        34
+    };
     /// The blob, relative to the repository root. Trained: a parameter-vector-encoder
     /// NH = 128 blob (`coverage-h128-cnn.tfw` carries the CNN, which the MCU cannot run).
     pub const BLOB: &str = "weights/dev/coverage-h128-init.tfw";

@@ -44,6 +44,10 @@ pub struct LatencyArgs {
     /// QEMU: the firmware workspace.
     #[arg(long, value_name = "DIR")]
     firmware: Option<PathBuf>,
+    /// QEMU: cargo features of the firmware build, comma-separated (`h128-full-gates`: the
+    /// NH = 128 tape keeps every step's gates, for a part with at least 168 KiB of RAM).
+    #[arg(long, value_name = "LIST", default_value = "")]
+    firmware_features: String,
     /// QEMU: core clock for converting instructions to time.
     #[arg(long, default_value_t = 168.0)]
     mhz: f64,
@@ -84,6 +88,27 @@ fn parse_time(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `a,b-c` → `["a", "b-c"]`; a name that is not a cargo feature name is a usage error.
+fn parse_features(s: &str) -> Result<Vec<String>, LatencyError> {
+    let names: Vec<String> = s
+        .split(',')
+        .map(str::trim)
+        .filter(|f| !f.is_empty())
+        .map(str::to_owned)
+        .collect();
+    for f in &names {
+        let ok = f
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !ok {
+            return Err(LatencyError::Usage(format!(
+                "--firmware-features: `{f}` is not a feature name (letters, digits, - and _)"
+            )));
+        }
+    }
+    Ok(names)
+}
+
 fn default_firmware() -> PathBuf {
     let here = PathBuf::from("firmware");
     if here.join("Cargo.toml").is_file() {
@@ -103,10 +128,12 @@ pub fn run(a: LatencyArgs, out: &mut dyn Write) -> Result<Outcome> {
             return Err(LatencyError::Usage(format!("{name} must be a positive number")).into());
         }
     }
+    let features = parse_features(&a.firmware_features)?;
     let pass = if a.qemu {
         let r = qemu::run(&QemuOptions {
             weights: a.weights,
             firmware: a.firmware.unwrap_or_else(default_firmware),
+            features,
             strategies,
             samples: a.samples,
             mhz: a.mhz,

@@ -210,6 +210,14 @@ fn verify_latency_bad_input_is_one_line_exit_2() {
             "--firmware",
             "/nonexistent",
         ],
+        &[
+            "verify-latency",
+            "--weights",
+            w,
+            "--qemu",
+            "--firmware-features",
+            "h128-full-gates,no such",
+        ],
     ] {
         let out = tfstl(args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");

@@ -22,6 +22,8 @@ pub struct QemuOptions {
     pub weights: PathBuf,
     /// The firmware workspace.
     pub firmware: PathBuf,
+    /// Cargo features of the firmware build (e.g. `h128-full-gates`).
+    pub features: Vec<String>,
     /// Strategies whose steps count (episodes of other strategies are still checked).
     pub strategies: Vec<Strategy>,
     /// Only TF* episodes with this `M` count (default: all).
@@ -154,6 +156,8 @@ pub struct QemuReport {
     pub weights: String,
     /// Firmware variant.
     pub variant: String,
+    /// Cargo features of the firmware build.
+    pub features: Vec<String>,
     /// Clock and CPI of the conversion.
     pub mhz: f64,
     /// Cycles per instruction assumed.
@@ -182,10 +186,16 @@ impl QemuReport {
     /// Human-readable report.
     pub fn render(&self) -> String {
         let mut s = String::new();
+        let features = if self.features.is_empty() {
+            String::new()
+        } else {
+            format!(" (features {})", self.features.join(","))
+        };
         let _ = writeln!(
             s,
-            "verify-latency qemu: firmware {} with {} (Cortex-M4F under QEMU -icount; times at \
-             {} MHz x {} cycles/instruction: QEMU counts instructions, so CPI 1 is a lower bound)",
+            "verify-latency qemu: firmware {}{features} with {} (Cortex-M4F under QEMU -icount; \
+             times at {} MHz x {} cycles/instruction: QEMU counts instructions, so CPI 1 is a \
+             lower bound)",
             self.variant, self.weights, self.mhz, self.cpi
         );
         let _ = writeln!(
@@ -357,8 +367,12 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
     let weights = absolute(&opts.weights)?;
     let fw = absolute(&opts.firmware)?;
     let bin = format!("closed-loop-{}", v.name);
-    let out = Command::new("cargo")
-        .args(["run", "--release", "--quiet", "--bin", &bin])
+    let mut cargo = Command::new("cargo");
+    cargo.args(["run", "--release", "--quiet", "--bin", &bin]);
+    if !opts.features.is_empty() {
+        cargo.args(["--features", &opts.features.join(",")]);
+    }
+    let out = cargo
         .current_dir(&fw)
         .env(format!("TFSTL_FW_BLOB_{}", v.name.to_uppercase()), &weights)
         .output()
@@ -367,10 +381,11 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
     let parsed = parse_output(&text);
     if parsed.variant.is_empty() {
         let err = String::from_utf8_lossy(&out.stderr);
+        // Cargo's own `error:` line if there is one, else the last line said.
         let last = err
             .lines()
-            .rev()
-            .find(|l| !l.trim().is_empty())
+            .find(|l| l.starts_with("error"))
+            .or_else(|| err.lines().rev().find(|l| !l.trim().is_empty()))
             .unwrap_or("");
         return Err(LatencyError::Firmware(format!(
             "`cargo run --release --bin {bin}` in {} produced no firmware output ({}): {last}",
@@ -521,6 +536,7 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
         mode: "qemu",
         weights: opts.weights.display().to_string(),
         variant: v.name.to_owned(),
+        features: opts.features.clone(),
         mhz: opts.mhz,
         cpi: opts.cpi,
         deadline_ms,
