@@ -104,8 +104,9 @@ enum RngSlot {
 
 /// Mutable controller state, caller-owned (`static`-friendly): `T` steps per episode,
 /// `N = T + 1` states, up to `M` disturbance samples, `NS` signals, formulas of `CAP` nodes;
-/// the adaptation buffers' tape checkpoints `S`, `L`, tapes `MT` and gate tapes `G` of `W` steps (see
-/// [`AdaptBuffers`]: more tapes trade RAM for forward passes, never for different bits).
+/// the adaptation buffers' tape checkpoints `S`, `L`, tapes `MT` and gate tapes `G` of `W`
+/// steps (see [`AdaptBuffers`]: more tapes trade RAM for forward passes, never for different
+/// bits).
 pub struct ControllerState<
     const NX: usize,
     const NU: usize,

@@ -646,14 +646,20 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     prev[b] = p;
                     cur_c[b] = &c.c;
                 }
-                for b in 0..B {
-                    if gates[b].get(k).is_none() {
-                        let xin = self.policy.input.apply(&view[b].x[k]);
-                        lstm.gates(&xin, &prev[b].h, &mut own[b]);
-                    }
-                }
-                let g: [&Gates<NH>; B] =
-                    core::array::from_fn(|b| gates[b].get(k).unwrap_or(&own[b]));
+                // Each sample's gates from its tape, or recomputed into its own buffer.
+                let mut b = 0;
+                let g: [&Gates<NH>; B] = own.each_mut().map(|buf| {
+                    let gb = match gates[b].get(k) {
+                        Some(g) => g,
+                        None => {
+                            let xin = self.policy.input.apply(&view[b].x[k]);
+                            lstm.gates(&xin, &prev[b].h, buf);
+                            &*buf
+                        }
+                    };
+                    b += 1;
+                    gb
+                });
                 let mut dxin = [[0.0f32; NX]; B];
                 lstm.vjp_many(
                     &prev,

@@ -23,6 +23,13 @@ static GX: ConstStaticCell<[[f32; 4]; N]> = ConstStaticCell::new([[0.0; 4]; N]);
 static TAPE_W: ConstStaticCell<Tape<4, 2, NH, T, N, CKPT, SEG>> = ConstStaticCell::new(Tape::new());
 static GATES_W: ConstStaticCell<GateTape<NH, GATE_STEPS>> = ConstStaticCell::new(GateTape::new());
 
+/// The state adjoints a backward pass starts from (the same for every measured pass).
+fn seed_adjoints(gx: &mut [[f32; 4]; N]) {
+    for (k, g) in gx.iter_mut().enumerate() {
+        *g = [0.01 * k as f32, 0.0, 0.0, 0.001];
+    }
+}
+
 /// Instructions of `f`, run `reps` times, per run.
 fn count(clock: &Clock, name: &str, reps: u32, mut f: impl FnMut()) {
     let t0 = clock.ticks();
@@ -112,9 +119,7 @@ fn main() -> ! {
         let none = None::<&mut GateTape<NH, 0>>;
         let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, none);
     });
-    for (k, g) in gx.iter_mut().enumerate() {
-        *g = [0.01 * k as f32, 0.0, 0.0, 0.001];
-    }
+    seed_adjoints(gx);
     let mut hg = tfstl::nn::DenseParams::<NH, 2>::zeros();
     count(&clock, "rollout_backward_55", 1, || {
         let _ = ro.backward(
@@ -136,9 +141,7 @@ fn main() -> ! {
         let start = Start::Cached { x, state: &st };
         let _ = ro.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
     });
-    for (k, g) in gx.iter_mut().enumerate() {
-        *g = [0.01 * k as f32, 0.0, 0.0, 0.001];
-    }
+    seed_adjoints(gx);
     count(&clock, "rollout_backward_55_window", 1, || {
         let _ = ro.backward(
             head,
