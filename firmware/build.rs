@@ -39,6 +39,17 @@ fn expected<const NH: usize, const NE: usize>(
             )
         });
     let model = decoded.model;
+    // `w_hh` output-major (`tfstl::nn::RecurrentTranspose`), for the firmware's backward pass.
+    let w_hh = model.policy.lstm.w_hh;
+    let mut t = Vec::with_capacity(4 * NH * NH * 4);
+    for gate in 0..4 {
+        for j in 0..NH {
+            for row in w_hh {
+                t.extend_from_slice(&row[gate][j].to_ne_bytes());
+            }
+        }
+    }
+    fs::write(out.join(format!("{name}-whh-t.bin")), &t).expect("write transposed w_hh");
     let mut st = Box::new(FwState::<NH>::new());
     let mut scratch = MlpEncoderTape::<NE>::zeros();
     let mut src = format!("/// Host results for `{name}` ({}).\n", path.display());

@@ -10,6 +10,7 @@
 //! fw variant=h32 nh=32 ne=16 blob_bytes=44312 episodes=7
 //! fpu cpacr=0x00f00000 fpscr=0x00000000 ok
 //! decode instr=… ok
+//! transpose bytes=262144 instr=… ok          (NH = 128: the backward's transposed w_hh)
 //! episode 0 strategy=tf m=1 steps=55 x_cov_milli=2500
 //! step 0 t=0 instr=… adapt=0
 //! result 0 hash=0x… rho=0x… rho_milli=… max_adapt=… expected_hash=0x… ok
@@ -33,6 +34,9 @@ pub struct Variant {
     pub name: &'static str,
     /// The blob (16-byte aligned, in flash).
     pub blob: &'static [u8],
+    /// The blob's `w_hh` output-major (16-byte aligned, in flash), if the backward pass is
+    /// to use it (`tfstl::nn::Lstm::with_recurrent_transpose_bytes`).
+    pub recurrent_t: Option<&'static [u8]>,
     /// The episodes.
     pub episodes: &'static [Episode],
     /// The host's results, one per episode.
@@ -130,7 +134,7 @@ pub fn run<
         fpu.fpscr,
         if fpu_ok { "ok" } else { "FAILED" }
     );
-    let model = decode_into(v.blob, model, &clock);
+    let model = decode_into(v.blob, v.recurrent_t, model, &clock);
     // Stack of start-up and decoding, then paint again for the control loop alone.
     let boot_stack = crate::stack::peak();
     crate::stack::paint();
@@ -196,26 +200,44 @@ pub fn run<
     crate::board::exit(ok)
 }
 
-/// Decodes the blob straight into the model's `static` (its own frame, not the loop's).
+/// Decodes the blob straight into the model's `static` (its own frame, not the loop's), with
+/// the transposed recurrent weights `recurrent_t` attached if given.
 #[inline(never)]
 fn decode_into<const NH: usize, const NE: usize>(
     blob: &'static [u8],
+    recurrent_t: Option<&'static [u8]>,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
     clock: &Clock,
 ) -> &'static FwModel<'static, NH, NE> {
     let t0 = clock.ticks();
     let decoded = tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(blob);
     let instr = Clock::instructions(t0, clock.ticks());
-    match decoded {
+    let mut m = match decoded {
         Ok(d) => {
             hprintln!("decode instr={} ok", instr);
-            model.init(d.model)
+            d.model
         }
         Err(e) => {
             hprintln!("decode FAILED {}", e);
             crate::board::exit(false)
         }
+    };
+    if let Some(bytes) = recurrent_t {
+        let t0 = clock.ticks();
+        let lstm = m.policy.lstm.with_recurrent_transpose_bytes(bytes);
+        let instr = Clock::instructions(t0, clock.ticks());
+        match lstm {
+            Ok(l) => {
+                hprintln!("transpose bytes={} instr={} ok", bytes.len(), instr);
+                m.policy.lstm = l;
+            }
+            Err(e) => {
+                hprintln!("transpose FAILED {}", e);
+                crate::board::exit(false)
+            }
+        }
     }
+    model.init(m)
 }
 
 /// One episode (its own frame, not the decoder's).

@@ -38,6 +38,10 @@ pub mod blobs {
     /// The NH = 128 blob.
     pub static H128: &Aligned<[u8]> =
         &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/h128.tfw")));
+    /// The NH = 128 blob's recurrent weights output-major (`tfstl::nn::RecurrentTranspose`),
+    /// for the backward pass's recurrent product.
+    pub static H128_WHH_T: &Aligned<[u8]> =
+        &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/h128-whh-t.bin")));
 }
 
 /// Host results of the fixed episodes and the blob bytes, written by `build.rs`.

@@ -19,6 +19,7 @@ fn main() -> ! {
     let v = Variant {
         name: "h32",
         blob: &blobs::H32.0,
+        recurrent_t: None,
         episodes: EPISODES,
         expected: expected::H32,
     };

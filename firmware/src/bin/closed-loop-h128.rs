@@ -19,6 +19,7 @@ fn main() -> ! {
     let v = Variant {
         name: "h128",
         blob: &blobs::H128.0,
+        recurrent_t: Some(&blobs::H128_WHH_T.0),
         episodes: EPISODES,
         expected: expected::H128,
     };

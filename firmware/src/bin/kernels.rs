@@ -103,6 +103,15 @@ fn main() -> ! {
     count(&clock, "lstm_step_nh128", 10, || {
         lstm.step_in_place(black_box(&xin), &mut s, &mut g);
     });
+    let wflat = lstm.w_hh.as_flattened().as_flattened();
+    let dz = [0.25f32; 4 * NH];
+    let mut dh = [0.0f32; NH];
+    count(&clock, "gemv_t_nh128", 10, || {
+        tfstl::nn::kernel::gemv_t(&mut dh, black_box(wflat), black_box(&dz));
+    });
+    count(&clock, "gemv_t_transposed_nh128", 10, || {
+        tfstl::nn::kernel::gemv_t_transposed(&mut dh, black_box(wflat), black_box(&dz));
+    });
     let head = m.policy.head;
     count(&clock, "head_nh128", 100, || {
         black_box(m.policy.control(head, black_box(&s.h)));

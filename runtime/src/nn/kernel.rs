@@ -250,6 +250,77 @@ pub fn gemv_t_pairs(dx: &mut [f32], w: &[f32], dy: &[f32]) {
     }
 }
 
+/// [`gemv_t`] from the output-major copy `wt` of `w`: `dx[i] = Σ_o wt[o·ni + i] · dy[o]`,
+/// `ni = dx.len()`, bit for bit [`gemv_t`]'s (each a [`dot`]).
+///
+/// Each of [`dot`]'s [`LANES`] partial sums is accumulated like [`gemv_acc`]'s outputs, for a
+/// block of inputs at once: lane `l` of inputs `i₀ ..` takes the rows `o ≡ l (mod LANES)` of
+/// `wt` in order, each a contiguous run of weights scaled by one `dy[o]`. On the M4F this is a
+/// load and a multiply-accumulate per weight, against [`gemv_t_pairs`]' one and a half loads
+/// (the price is the copy: `w`'s size again).
+#[inline]
+pub fn gemv_t_transposed(dx: &mut [f32], wt: &[f32], dy: &[f32]) {
+    gemv_t_transposed_blocked::<T_BLOCK>(dx, wt, dy);
+}
+
+/// Inputs per block of [`gemv_t_transposed`].
+const T_BLOCK: usize = 16;
+
+/// [`gemv_t_transposed`] in blocks of `K` inputs, then one input at a time.
+#[doc(hidden)]
+#[inline(always)]
+pub fn gemv_t_transposed_blocked<const K: usize>(dx: &mut [f32], wt: &[f32], dy: &[f32]) {
+    let ni = dx.len();
+    let n = dy.len();
+    debug_assert_eq!(wt.len(), ni * n);
+    if ni == 0 {
+        return;
+    }
+    let nc = n / LANES;
+    let (dyc, dyr) = dy.as_chunks::<LANES>();
+    let (blocks, rest) = dx.as_chunks_mut::<K>();
+    let nb = blocks.len();
+    for (b, db) in blocks.iter_mut().enumerate() {
+        let i0 = b * K;
+        let mut part = [[0.0f32; K]; LANES];
+        for (l, acc) in part.iter_mut().enumerate() {
+            let mut a = [0.0f32; K];
+            for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
+                let Some(wb) = rows.get(l * ni + i0..l * ni + i0 + K) else {
+                    continue;
+                };
+                let y = yc[l];
+                for r in 0..K {
+                    a[r] += wb[r] * y;
+                }
+            }
+            *acc = a;
+        }
+        for (r, d) in db.iter_mut().enumerate() {
+            let s: [f32; LANES] = core::array::from_fn(|l| part[l][r]);
+            let mut v = lane_sum(&s);
+            for (o, &y) in dyr.iter().enumerate() {
+                v += wt.get((nc * LANES + o) * ni + i0 + r).copied().unwrap_or(0.0) * y;
+            }
+            *d = v;
+        }
+    }
+    for (j, d) in rest.iter_mut().enumerate() {
+        let i = nb * K + j;
+        let mut s = [0.0f32; LANES];
+        for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
+            for l in 0..LANES {
+                s[l] += rows.get(l * ni + i).copied().unwrap_or(0.0) * yc[l];
+            }
+        }
+        let mut v = lane_sum(&s);
+        for (o, &y) in dyr.iter().enumerate() {
+            v += wt.get((nc * LANES + o) * ni + i).copied().unwrap_or(0.0) * y;
+        }
+        *d = v;
+    }
+}
+
 /// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
 /// each a [`dot`] bit for bit, each weight loaded once for all `B` (a backward pass over `B`
 /// rollouts in lock step). Two rows per pass: with four adjoints and AVX-512 four rows fell

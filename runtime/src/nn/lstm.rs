@@ -13,7 +13,9 @@
 
 use super::ParamSet;
 use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
-use super::kernel::{add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, ger_acc};
+use super::kernel::{
+    add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_transposed, ger_acc,
+};
 
 /// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
 pub type Gates<const NH: usize> = [[f32; NH]; 4];
@@ -61,6 +63,101 @@ pub struct Lstm<'a, const NI: usize, const NH: usize> {
     pub b_ih: &'a [[f32; NH]; 4],
     /// Recurrent bias.
     pub b_hh: &'a [[f32; NH]; 4],
+    /// An output-major copy of `w_hh` for [`Lstm::vjp`], if attached
+    /// ([`Lstm::with_recurrent_transpose`]).
+    w_hh_t: Option<&'a RecurrentTranspose<NH>>,
+}
+
+/// `w_hh` output-major: `t[gate][j][k] = w_hh[k][gate][j]`. Given to an [`Lstm`], its
+/// backward pass takes the recurrent product from it ([`super::kernel::gemv_t_transposed`]):
+/// on the M4F an NH = 128 product takes 153 864 instructions against 180 160, the same bits,
+/// for the price of the copy (256 KiB at NH = 128, e.g. in flash).
+pub type RecurrentTranspose<const NH: usize> = [[[f32; NH]; NH]; 4];
+
+/// Why [`Lstm::with_recurrent_transpose`] refused a copy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TransposeError {
+    /// The bytes are not 4-byte aligned or not `4 · NH · NH · 4` long.
+    Layout,
+    /// `t[gate][j][k]` is not the bits of `w_hh[k][gate][j]`.
+    Mismatch {
+        /// Input index `k`.
+        k: usize,
+        /// Gate.
+        gate: usize,
+        /// Unit `j`.
+        j: usize,
+    },
+}
+
+impl core::fmt::Display for TransposeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            TransposeError::Layout => {
+                f.write_str("transposed recurrent weights: wrong size or misaligned")
+            }
+            TransposeError::Mismatch { k, gate, j } => write!(
+                f,
+                "transposed recurrent weights differ from w_hh[{k}][{gate}][{j}]"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for TransposeError {}
+
+impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
+    /// The cell over these weights (no transposed copy).
+    pub const fn new(
+        w_ih: &'a [[[f32; NH]; 4]; NI],
+        w_hh: &'a [[[f32; NH]; 4]; NH],
+        b_ih: &'a [[f32; NH]; 4],
+        b_hh: &'a [[f32; NH]; 4],
+    ) -> Self {
+        Lstm {
+            w_ih,
+            w_hh,
+            b_ih,
+            b_hh,
+            w_hh_t: None,
+        }
+    }
+
+    /// The cell with `t`, checked bit for bit to be `w_hh` transposed, for its backward
+    /// pass's recurrent product (see [`RecurrentTranspose`]). Gradients keep their bits.
+    pub fn with_recurrent_transpose(
+        self,
+        t: &'a RecurrentTranspose<NH>,
+    ) -> Result<Self, TransposeError> {
+        for (k, row) in self.w_hh.iter().enumerate() {
+            for (gate, (wg, tg)) in row.iter().zip(t).enumerate() {
+                for (j, (&w, tj)) in wg.iter().zip(tg).enumerate() {
+                    if w.to_bits() != tj[k].to_bits() {
+                        return Err(TransposeError::Mismatch { k, gate, j });
+                    }
+                }
+            }
+        }
+        Ok(Lstm {
+            w_hh_t: Some(t),
+            ..self
+        })
+    }
+
+    /// [`Lstm::with_recurrent_transpose`] from the copy's bytes (native `f32`s, as a build
+    /// script writes them for `include_bytes!`), viewed in place, so a copy in flash stays
+    /// there.
+    pub fn with_recurrent_transpose_bytes(self, bytes: &'a [u8]) -> Result<Self, TransposeError> {
+        let t = bytemuck::try_from_bytes::<RecurrentTranspose<NH>>(bytes)
+            .map_err(|_| TransposeError::Layout)?;
+        self.with_recurrent_transpose(t)
+    }
+
+    /// Whether a transposed copy of `w_hh` is attached.
+    pub fn has_recurrent_transpose(&self) -> bool {
+        self.w_hh_t.is_some()
+    }
 }
 
 impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
@@ -180,7 +277,10 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     ) {
         cell_vjp(s, gates, c_out, d, dz);
         let dzf = dz.as_flattened();
-        gemv_t(&mut d.h, self.w_hh.as_flattened().as_flattened(), dzf);
+        match self.w_hh_t {
+            Some(t) => gemv_t_transposed(&mut d.h, t.as_flattened().as_flattened(), dzf),
+            None => gemv_t(&mut d.h, self.w_hh.as_flattened().as_flattened(), dzf),
+        }
         if let Some(dx) = dx {
             gemv_t(dx, self.w_ih.as_flattened().as_flattened(), dzf);
         }
@@ -194,7 +294,8 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
 
     /// [`Lstm::vjp`] of `B` steps (one of each of `B` rollouts in lock step) with the input
     /// adjoints and no parameter gradients: the transposed products take each weight once for
-    /// all `B` ([`super::kernel::gemv_t_many`]). The same bits for each as [`Lstm::vjp`].
+    /// all `B` ([`super::kernel::gemv_t_many`]; an attached transposed copy is not used). The
+    /// same bits for each as [`Lstm::vjp`].
     #[inline]
     pub fn vjp_many<const B: usize>(
         &self,
@@ -302,12 +403,7 @@ impl<const NI: usize, const NH: usize> LstmParams<NI, NH> {
 
     /// A read-only view for the forward/VJP.
     pub fn view(&self) -> Lstm<'_, NI, NH> {
-        Lstm {
-            w_ih: &self.w_ih,
-            w_hh: &self.w_hh,
-            b_ih: &self.b_ih,
-            b_hh: &self.b_hh,
-        }
+        Lstm::new(&self.w_ih, &self.w_hh, &self.b_ih, &self.b_hh)
     }
 
     /// Copies the weights of `v`.

@@ -19,6 +19,9 @@ mod lstm;
 mod params;
 
 pub use dense::{ConcatDense, ConcatDenseParams, Dense, DenseParams};
-pub use lstm::{GATE_F, GATE_G, GATE_I, GATE_O, Gates, Lstm, LstmParams, LstmState};
+pub use lstm::{
+    GATE_F, GATE_G, GATE_I, GATE_O, Gates, Lstm, LstmParams, LstmState, RecurrentTranspose,
+    TransposeError,
+};
 pub use params::ParamSet;
 pub(crate) use params::impl_param_set_composite;

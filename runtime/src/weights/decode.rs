@@ -226,12 +226,12 @@ pub fn decode<
         h: init_net(&mut t, &INIT[..7])?,
         c: init_net(&mut t, &INIT[7..])?,
     };
-    let lstm = Lstm {
-        w_ih: t.get(LSTM[0], &[NX, 4, NH])?,
-        w_hh: t.get(LSTM[1], &[NH, 4, NH])?,
-        b_ih: t.get(LSTM[2], &[4, NH])?,
-        b_hh: t.get(LSTM[3], &[4, NH])?,
-    };
+    let lstm = Lstm::new(
+        t.get(LSTM[0], &[NX, 4, NH])?,
+        t.get(LSTM[1], &[NH, 4, NH])?,
+        t.get(LSTM[2], &[4, NH])?,
+        t.get(LSTM[3], &[4, NH])?,
+    );
     let head = dense(&mut t, HEAD[0], HEAD[1])?;
     t.finish()?;
     let (u_lo, u_hi) = config.dynamics.control_bounds();
