@@ -117,7 +117,7 @@ pub mod h128 {
     pub const GATE_STEPS: usize = if cfg!(feature = "h128-full-gates") {
         T - 1
     } else {
-        34
+        37
     };
     /// The blob, relative to the repository root. Trained: a parameter-vector-encoder
     /// NH = 128 blob (`coverage-h128-cnn.tfw` carries the CNN, which the MCU cannot run).

@@ -17,7 +17,7 @@ use crate::adapt::{
     AdaptBuffers, AdaptConfig, AdaptError, AdaptReport, Estimate, HeadState, adapt,
 };
 use crate::dynamics::{Dynamics, StateError};
-use crate::nn::LstmState;
+use crate::nn::{Lstm, LstmState};
 use crate::policy::Policy;
 use crate::rng::Rng;
 use crate::robustness::{RobustnessError, robustness};
@@ -130,7 +130,6 @@ pub struct ControllerState<
     signals: SignalSet<NS>,
     head: HeadState<NH, NU>,
     w: [[[f32; NU]; T]; M],
-    plan: [[f32; NU]; T],
     rng: RngSlot,
     buf: AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>,
 }
@@ -165,7 +164,6 @@ impl<
             signals: SignalSet::new(),
             head: HeadState::new(),
             w: [[[0.0; NU]; T]; M],
-            plan: [[0.0; NU]; T],
             rng: RngSlot::Unseeded,
             buf: AdaptBuffers::new(),
         }
@@ -306,6 +304,48 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         )
     }
 
+    /// The open-loop plan from `x`: the rollout without disturbances, left on the first tape
+    /// (whose controls the later steps replay; nothing else writes that tape under
+    /// [`Strategy::OpenLoop`]). In its own frame: its rollout's scratch (3 KiB at NH = 128) is
+    /// then not on the stack under an adapting step (the NH = 128 firmware's peak stack:
+    /// 15 184 → 14 048 B).
+    #[inline(never)]
+    fn plan<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const NS: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+        const W: usize,
+    >(
+        &self,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
+        x: &[f32; NX],
+    ) -> Result<(), StepError> {
+        let rollout = Rollout {
+            policy: self.policy,
+            dynamics: self.dynamics,
+        };
+        let zero = [[0.0; NU]; T];
+        rollout
+            .forward(
+                st.head.head.view(),
+                Start::Cached {
+                    x: *x,
+                    state: &st.lstm,
+                },
+                &zero,
+                None,
+                st.buf.tape(),
+                None::<&mut GateTape<NH, 0>>,
+            )
+            .map_err(|e| StepError::Adapt(e.into()))?;
+        Ok(())
+    }
+
     /// Consumes the current state `x_t` and returns the control `u_t`.
     pub fn step<
         const T: usize,
@@ -335,11 +375,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
             dynamics: self.dynamics,
         };
         // One LSTM update per real step.
-        let mut gates = [[0.0; NH]; 4];
-        let xin = self.policy.input.apply(x);
-        self.policy
-            .lstm
-            .step_in_place(&xin, &mut st.lstm, &mut gates);
+        observe(&self.policy.lstm, &self.policy.input.apply(x), &mut st.lstm);
         st.history[t] = *x;
         let mut report = StepReport {
             t: t as u16,
@@ -348,25 +384,9 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         let u = match self.strategy {
             Strategy::OpenLoop => {
                 if t == 0 {
-                    let zero = [[0.0; NU]; T];
-                    rollout
-                        .forward(
-                            st.head.head.view(),
-                            Start::Cached {
-                                x: *x,
-                                state: &st.lstm,
-                            },
-                            &zero,
-                            None,
-                            st.buf.tape(),
-                            None::<&mut GateTape<NH, 0>>,
-                        )
-                        .map_err(|e| StepError::Adapt(e.into()))?;
-                    for k in 0..T {
-                        st.plan[k] = st.buf.tapes[0].head[k].u;
-                    }
+                    self.plan(st, x)?;
                 }
-                st.plan[t]
+                st.buf.tapes[0].head[t].u
             }
             Strategy::Tf => self.policy.control(st.head.head.view(), &st.lstm.h).u,
             Strategy::TfStar(n) => {
@@ -417,4 +437,17 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
         st.t += 1;
         Ok((u, report))
     }
+}
+
+/// The LSTM update with a real observation, in its own frame: its gate scratch (2 KiB at
+/// NH = 128) is then not on the stack under an adapting step (the NH = 128 firmware's peak
+/// stack: 17 192 → 15 184 B).
+#[inline(never)]
+fn observe<const NI: usize, const NH: usize>(
+    lstm: &Lstm<'_, NI, NH>,
+    x: &[f32; NI],
+    s: &mut LstmState<NH>,
+) {
+    let mut gates = [[0.0; NH]; 4];
+    lstm.step_in_place(x, s, &mut gates);
 }

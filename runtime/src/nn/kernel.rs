@@ -37,12 +37,14 @@ const BLOCK: usize = if AVX512 {
     128
 } else if AVX2 {
     64
+} else if cfg!(target_arch = "arm") {
+    20
 } else {
     16
 };
 /// Block size of [`gemv_acc`] for the outputs that [`BLOCK`] leaves (on the host `BLOCK`
 /// itself, so none); what is left after it goes one [`axpy`] per input.
-const BLOCK2: usize = if cfg!(target_arch = "arm") { 8 } else { BLOCK };
+const BLOCK2: usize = if cfg!(target_arch = "arm") { 12 } else { BLOCK };
 
 /// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
 /// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
