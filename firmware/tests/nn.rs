@@ -1,11 +1,11 @@
 //! On-target: dense and LSTM reverse mode against central differences of the forward pass,
-//! computed on the M4F itself, and the forward product's accumulation order in this target's
-//! blocking.
+//! computed on the M4F itself, and the accumulation order of the forward and transposed
+//! products in this target's blocking.
 #![no_std]
 #![no_main]
 
 use cortex_m_rt::entry;
-use tfstl::nn::kernel::gemv_acc;
+use tfstl::nn::kernel::{dot as lane_dot, gemv_acc, gemv_t_transposed};
 use tfstl::nn::{DenseParams, Gates, LstmParams, LstmState, ParamSet};
 use tfstl::rng::Rng;
 use tfstl_firmware::check::Suite;
@@ -136,13 +136,47 @@ fn lstm(s: &mut Suite, rng: &mut Rng) {
             loss(&pp, &x, &s0)
         });
     }
+    // With `w_hh` transposed attached: the same bits.
+    let mut wt = [[[0.0f32; NH]; NH]; 4];
+    for (k, row) in p.w_hh.iter().enumerate() {
+        for (gate, wg) in row.iter().enumerate() {
+            for (j, &w) in wg.iter().enumerate() {
+                wt[gate][j][k] = w;
+            }
+        }
+    }
+    let same = match p.view().with_recurrent_transpose(&wt) {
+        Ok(lt) => {
+            let mut d2 = LstmState { h: rh, c: rc };
+            let mut dx2 = [0.0; NI];
+            let mut g2 = LstmParams::<NI, NH>::zeros();
+            lt.vjp(
+                &x,
+                &s0,
+                &gates,
+                &out.c,
+                &mut d2,
+                Some(&mut dx2),
+                Some(&mut g2),
+                &mut dz,
+            );
+            let bits =
+                |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits());
+            bits(&d2.h, &d.h)
+                && bits(&d2.c, &d.c)
+                && bits(&dx2, &dx)
+                && (0..LstmParams::<NI, NH>::TENSORS).all(|t| bits(g2.tensor(t), g.tensor(t)))
+        }
+        Err(_) => false,
+    };
+    s.check("lstm_vjp_transposed_same_bits", same);
 }
 
-/// `gemv_acc` in the Arm build's blocks (16 outputs, then 8, then one at a time: 29 outputs
+/// `gemv_acc` in the Arm build's blocks (20 outputs, then 12, then one at a time: 37 outputs
 /// take all three) is bit-equal to the scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`.
 fn gemv_order(s: &mut Suite, rng: &mut Rng) {
     const I: usize = 7;
-    const O: usize = 29;
+    const O: usize = 37;
     let mut w = [0.0f32; I * O];
     let mut x = [0.0f32; I];
     let mut y = [0.0f32; O];
@@ -161,6 +195,27 @@ fn gemv_order(s: &mut Suite, rng: &mut Rng) {
     s.check("gemv_acc_order", same);
 }
 
+/// `gemv_t_transposed` (blocks of 20 inputs, then 8, then one at a time: 31 inputs take all three; 21
+/// outputs: two chunks of lanes and a tail) is bit-equal to a `dot` per row of `w`.
+fn gemv_t_transposed_order(s: &mut Suite, rng: &mut Rng) {
+    const I: usize = 31;
+    const O: usize = 21;
+    let mut w = [0.0f32; I * O];
+    let mut dy = [0.0f32; O];
+    fill(rng, &mut w, 2.0);
+    fill(rng, &mut dy, 2.0);
+    let mut wt = [0.0f32; I * O];
+    for i in 0..I {
+        for o in 0..O {
+            wt[o * I + i] = w[i * O + o];
+        }
+    }
+    let mut got = [f32::NAN; I];
+    gemv_t_transposed(&mut got, &wt, &dy);
+    let same = (0..I).all(|i| got[i].to_bits() == lane_dot(&w[i * O..(i + 1) * O], &dy).to_bits());
+    s.check("gemv_t_transposed_order", same);
+}
+
 #[entry]
 fn main() -> ! {
     let mut s = Suite::new("nn");
@@ -168,5 +223,6 @@ fn main() -> ! {
     dense(&mut s, &mut rng);
     lstm(&mut s, &mut rng);
     gemv_order(&mut s, &mut rng);
+    gemv_t_transposed_order(&mut s, &mut rng);
     s.finish()
 }

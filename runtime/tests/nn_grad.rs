@@ -8,11 +8,11 @@ use common::*;
 use proptest::prelude::*;
 use tfstl::nn::kernel::{
     LANES, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_pairs,
-    gemv_t_rows,
+    gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
 };
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
-    ParamSet, act,
+    ParamSet, RecurrentTranspose, TransposeError, act,
 };
 
 // Tolerance table (absolute, relative) for this file.
@@ -204,6 +204,92 @@ proptest! {
     }
 }
 
+/// `w_hh` of `p` output-major.
+fn transpose_hh(p: &LstmParams<LI, LH>) -> Box<RecurrentTranspose<LH>> {
+    let mut t = Box::new([[[0.0f32; LH]; LH]; 4]);
+    for (k, row) in p.w_hh.iter().enumerate() {
+        for (g, wg) in row.iter().enumerate() {
+            for (j, &w) in wg.iter().enumerate() {
+                t[g][j][k] = w;
+            }
+        }
+    }
+    t
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(CASES))]
+
+    /// With a transposed copy of `w_hh` attached, the VJP gives the same bits (every adjoint
+    /// and parameter gradient); the copy is also accepted as bytes.
+    #[test]
+    fn lstm_vjp_with_transposed_recurrent_weights_is_bit_identical(seed in any::<u64>()) {
+        let mut rng = Rng(seed);
+        let p = random_lstm(&mut rng);
+        let t = transpose_hh(&p);
+        let plain = p.view();
+        prop_assert!(!plain.has_recurrent_transpose());
+        let with = plain.with_recurrent_transpose(&t).expect("the transpose");
+        prop_assert!(with.has_recurrent_transpose());
+        let bytes: &[u8] = bytemuck::cast_slice(t.as_flattened().as_flattened());
+        let from_bytes = plain.with_recurrent_transpose_bytes(bytes).expect("its bytes");
+        let x: [f32; LI] = rng.array(1.5);
+        let s = LstmState { h: rng.array(0.9), c: rng.array(1.5) };
+        let d0 = LstmState { h: rng.array(1.0), c: rng.array(1.0) };
+        let mut out = LstmState::zeros();
+        let mut gates: Gates<LH> = [[0.0; LH]; 4];
+        plain.step(&x, &s, &mut out, &mut gates);
+        let run = |l: &tfstl::nn::Lstm<'_, LI, LH>| {
+            let mut d = d0;
+            let mut dx = [f32::NAN; LI];
+            let mut g = Box::new(LstmParams::<LI, LH>::zeros());
+            let mut dz = [[0.0; LH]; 4];
+            l.vjp(&x, &s, &gates, &out.c, &mut d, Some(&mut dx), Some(&mut *g), &mut dz);
+            (d, dx.map(f32::to_bits), g)
+        };
+        let want = run(&plain);
+        prop_assert_eq!(&run(&with), &want);
+        prop_assert_eq!(&run(&from_bytes), &want);
+    }
+}
+
+/// A copy that is not `w_hh` transposed is refused at the first differing weight, and bytes
+/// of the wrong size or alignment with `Layout`.
+#[test]
+fn a_wrong_recurrent_transpose_is_refused() {
+    let mut rng = Rng(7);
+    let p = random_lstm(&mut rng);
+    let mut t = transpose_hh(&p);
+    let l = p.view();
+    assert!(l.with_recurrent_transpose(&t).is_ok());
+    // One weight off by one unit in the last place.
+    t[2][5][3] = f32::from_bits(t[2][5][3].to_bits() ^ 1);
+    let e = l.with_recurrent_transpose(&t).unwrap_err();
+    assert_eq!(
+        e,
+        TransposeError::Mismatch {
+            k: 3,
+            gate: 2,
+            j: 5
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "transposed recurrent weights differ from w_hh[3][2][5]"
+    );
+    t[2][5][3] = p.w_hh[3][2][5];
+    let bytes: &[u8] = bytemuck::cast_slice(t.as_flattened().as_flattened());
+    assert!(l.with_recurrent_transpose_bytes(bytes).is_ok());
+    let mut shifted = vec![0u8; bytes.len() + 1];
+    shifted[1..].copy_from_slice(bytes);
+    for bad in [&bytes[..bytes.len() - 4], &bytes[4..], &shifted[1..]] {
+        assert_eq!(
+            l.with_recurrent_transpose_bytes(bad).unwrap_err(),
+            TransposeError::Layout
+        );
+    }
+}
+
 /// Steps of the BPTT test.
 const T: usize = 6;
 
@@ -355,9 +441,9 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     /// `gemv_acc` accumulates every output over the inputs in index order: bit-equal to the
-    /// scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`; so does the Arm build's blocking
-    /// (16 outputs, then 8, then the rest), checked here on the host (output counts around
-    /// both blocks).
+    /// scalar loop `y[o] = ((y[o] + w0·x0) + w1·x1) + …`; so do the Arm build's blocking
+    /// (20 outputs, then 12, then the rest) and the earlier 16 then 8, checked here on the
+    /// host (output counts around the blocks).
     #[test]
     fn gemv_acc_has_the_documented_order(
         (ni, no, w, x, y) in (0usize..20, 1usize..60).prop_flat_map(|(ni, no)| (
@@ -370,7 +456,9 @@ proptest! {
         let mut got = y.clone();
         gemv_acc(&mut got, &w, &x);
         let mut arm = y.clone();
-        gemv_acc_blocked::<16, 8>(&mut arm, &w, &x);
+        gemv_acc_blocked::<20, 12>(&mut arm, &w, &x);
+        let mut arm16 = y.clone();
+        gemv_acc_blocked::<16, 8>(&mut arm16, &w, &x);
         for o in 0..no {
             let mut want = y[o];
             for i in 0..ni {
@@ -378,6 +466,7 @@ proptest! {
             }
             prop_assert_eq!(got[o].to_bits(), want.to_bits());
             prop_assert_eq!(arm[o].to_bits(), want.to_bits());
+            prop_assert_eq!(arm16[o].to_bits(), want.to_bits());
         }
     }
 
@@ -427,6 +516,33 @@ proptest! {
             for g in &grouped {
                 prop_assert_eq!(g[i].to_bits(), want.to_bits());
             }
+        }
+    }
+
+    /// `gemv_t_transposed` over the output-major copy of `w` is, input by input, bit-equal
+    /// to `dot` of `w`'s row with `dy` (input counts around its blocks of 16 and the
+    /// smaller blocks tested here, output counts around the lanes).
+    #[test]
+    fn gemv_t_transposed_is_a_dot_per_row(
+        (ni, no, w, dy) in (0usize..40, 0usize..40).prop_flat_map(|(ni, no)| (
+            Just(ni), Just(no),
+            prop::collection::vec(-10.0f32..10.0, ni * no),
+            prop::collection::vec(-10.0f32..10.0, no),
+        ))
+    ) {
+        // wt[o·ni + i] = w[i·no + o].
+        let wt: Vec<f32> = (0..no * ni).map(|k| w[(k % ni) * no + k / ni]).collect();
+        let mut got = vec![f32::NAN; ni];
+        gemv_t_transposed(&mut got, &wt, &dy);
+        let mut k3 = vec![f32::NAN; ni];
+        gemv_t_transposed_blocked::<3, 2>(&mut k3, &wt, &dy);
+        let mut k1 = vec![f32::NAN; ni];
+        gemv_t_transposed_blocked::<1, 1>(&mut k1, &wt, &dy);
+        for i in 0..ni {
+            let want = dot(&w[i * no..(i + 1) * no], &dy);
+            prop_assert_eq!(got[i].to_bits(), want.to_bits(), "row {}", i);
+            prop_assert_eq!(k3[i].to_bits(), want.to_bits(), "row {} (blocks of 3)", i);
+            prop_assert_eq!(k1[i].to_bits(), want.to_bits(), "row {} (blocks of 1)", i);
         }
     }
 

@@ -28,11 +28,13 @@ const AVX512: bool = cfg!(target_feature = "avx512f");
 const AVX2: bool = cfg!(target_feature = "avx2");
 
 /// Outputs per block of [`gemv_acc`]. AVX-512: 128 against 64 and 16, 186 against 216 and
-/// 570 µs at M = 1; AVX2: 64 (214 µs); SSE2: 16 against 24 and 32; Arm: 16, then [`BLOCK2`]
+/// 570 µs at M = 1; AVX2: 64 (214 µs); SSE2: 16 against 24 and 32; Arm: 20, then [`BLOCK2`]
 /// for what is left. An NH = 128 gate evaluation under QEMU (`cargo run --release --bin
-/// kernels` in `firmware/`) takes 186 128 instructions with 16, 190 140 with 12 and 211 476
-/// with 8, once [`gemv_acc`] is inlined into its caller (without, a runtime unroll makes it
-/// 248 984); two input rows per pass: 245 684.
+/// kernels` in `firmware/`) takes 180 636 instructions with 20 then 12, 181 408 with 20 then
+/// 6, 181 532 with 22 then 6, 182 212 with 18 then 8, 183 760 with 16 then 8, 304 356 with
+/// 24 (the accumulators spill), 190 140 with 12 and 211 476 with 8, once [`gemv_acc`] is
+/// inlined into its caller (without, a runtime unroll makes it 248 984); two input rows per
+/// pass: 245 684.
 const BLOCK: usize = if AVX512 {
     128
 } else if AVX2 {
@@ -43,7 +45,8 @@ const BLOCK: usize = if AVX512 {
     16
 };
 /// Block size of [`gemv_acc`] for the outputs that [`BLOCK`] leaves (on the host `BLOCK`
-/// itself, so none); what is left after it goes one [`axpy`] per input.
+/// itself, so none; on Arm 12, which at 4 · 128 = 25 · 20 + 12 leaves none); what is left
+/// after it goes one [`axpy`] per input.
 const BLOCK2: usize = if cfg!(target_arch = "arm") { 12 } else { BLOCK };
 
 /// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
@@ -257,38 +260,69 @@ pub fn gemv_t_pairs(dx: &mut [f32], w: &[f32], dy: &[f32]) {
 ///
 /// Each of [`dot`]'s [`LANES`] partial sums is accumulated like [`gemv_acc`]'s outputs, for a
 /// block of inputs at once: lane `l` of inputs `i₀ ..` takes the rows `o ≡ l (mod LANES)` of
-/// `wt` in order, each a contiguous run of weights scaled by one `dy[o]`. On the M4F this is a
-/// load and a multiply-accumulate per weight, against [`gemv_t_pairs`]' one and a half loads
-/// (the price is the copy: `w`'s size again).
+/// `wt` in order, each a contiguous run of weights scaled by one `dy[o]`. On the M4F that is
+/// a load and a multiply-accumulate per weight, against [`gemv_t_pairs`]' one and a half
+/// loads: an NH = 128 recurrent product (128 × 512) takes 152 728 instructions against
+/// 180 160 (`cargo run --release --bin kernels` in `firmware/`). The price is the copy, `w`'s
+/// size again.
 #[inline]
 pub fn gemv_t_transposed(dx: &mut [f32], wt: &[f32], dy: &[f32]) {
-    gemv_t_transposed_blocked::<T_BLOCK>(dx, wt, dy);
+    gemv_t_transposed_blocked::<T_BLOCK, T_BLOCK2>(dx, wt, dy);
 }
 
-/// Inputs per block of [`gemv_t_transposed`].
-const T_BLOCK: usize = 16;
+/// Inputs per block of [`gemv_t_transposed`], then [`T_BLOCK2`] for what is left: an NH = 128
+/// recurrent product under QEMU takes 152 728 instructions with 20 then 8, 153 344 with 21
+/// then 1, 153 736 with 16, 154 304 with 18 then 2 and 159 368 with 24 then 8.
+const T_BLOCK: usize = 20;
+/// Block size of [`gemv_t_transposed`] for the inputs that [`T_BLOCK`] leaves.
+const T_BLOCK2: usize = 8;
 
-/// [`gemv_t_transposed`] in blocks of `K` inputs, then one input at a time.
+/// [`gemv_t_transposed`] in blocks of `K1` inputs, then of `K2`, then one input at a time.
 #[doc(hidden)]
 #[inline(always)]
-pub fn gemv_t_transposed_blocked<const K: usize>(dx: &mut [f32], wt: &[f32], dy: &[f32]) {
+pub fn gemv_t_transposed_blocked<const K1: usize, const K2: usize>(
+    dx: &mut [f32],
+    wt: &[f32],
+    dy: &[f32],
+) {
     let ni = dx.len();
-    let n = dy.len();
-    debug_assert_eq!(wt.len(), ni * n);
+    debug_assert_eq!(wt.len(), ni * dy.len());
     if ni == 0 {
         return;
     }
-    let nc = n / LANES;
+    let i0 = t_blocks::<K1>(dx, 0, wt, dy);
+    let i0 = t_blocks::<K2>(dx, i0, wt, dy);
+    let nc = dy.len() / LANES;
     let (dyc, dyr) = dy.as_chunks::<LANES>();
-    let (blocks, rest) = dx.as_chunks_mut::<K>();
-    let nb = blocks.len();
+    for (i, d) in dx.iter_mut().enumerate().skip(i0) {
+        let mut s = [0.0f32; LANES];
+        for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
+            for l in 0..LANES {
+                s[l] += rows.get(l * ni + i).copied().unwrap_or(0.0) * yc[l];
+            }
+        }
+        *d = t_finish(&s, wt, dyr, (nc * LANES, ni, i));
+    }
+}
+
+/// [`gemv_t_transposed_blocked`]'s inputs from `i0` in blocks of `K`; returns where the
+/// blocks end.
+#[inline(always)]
+fn t_blocks<const K: usize>(dx: &mut [f32], i0: usize, wt: &[f32], dy: &[f32]) -> usize {
+    let ni = dx.len();
+    let Some(ds) = dx.get_mut(i0..) else {
+        return i0;
+    };
+    let nc = dy.len() / LANES;
+    let (dyc, dyr) = dy.as_chunks::<LANES>();
+    let (blocks, tail) = ds.as_chunks_mut::<K>();
     for (b, db) in blocks.iter_mut().enumerate() {
-        let i0 = b * K;
+        let c0 = i0 + b * K;
         let mut part = [[0.0f32; K]; LANES];
         for (l, acc) in part.iter_mut().enumerate() {
             let mut a = [0.0f32; K];
             for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
-                let Some(wb) = rows.get(l * ni + i0..l * ni + i0 + K) else {
+                let Some(wb) = rows.get(l * ni + c0..l * ni + c0 + K) else {
                     continue;
                 };
                 let y = yc[l];
@@ -300,27 +334,21 @@ pub fn gemv_t_transposed_blocked<const K: usize>(dx: &mut [f32], wt: &[f32], dy:
         }
         for (r, d) in db.iter_mut().enumerate() {
             let s: [f32; LANES] = core::array::from_fn(|l| part[l][r]);
-            let mut v = lane_sum(&s);
-            for (o, &y) in dyr.iter().enumerate() {
-                v += wt.get((nc * LANES + o) * ni + i0 + r).copied().unwrap_or(0.0) * y;
-            }
-            *d = v;
+            *d = t_finish(&s, wt, dyr, (nc * LANES, ni, c0 + r));
         }
     }
-    for (j, d) in rest.iter_mut().enumerate() {
-        let i = nb * K + j;
-        let mut s = [0.0f32; LANES];
-        for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
-            for l in 0..LANES {
-                s[l] += rows.get(l * ni + i).copied().unwrap_or(0.0) * yc[l];
-            }
-        }
-        let mut v = lane_sum(&s);
-        for (o, &y) in dyr.iter().enumerate() {
-            v += wt.get((nc * LANES + o) * ni + i).copied().unwrap_or(0.0) * y;
-        }
-        *d = v;
+    ni - tail.len()
+}
+
+/// The end of input `i`'s sum in [`gemv_t_transposed`]: the lanes `s` by [`lane_sum`], then
+/// the outputs from `o0` (the tail `dyr` beyond the last full chunk) in index order.
+#[inline(always)]
+fn t_finish(s: &[f32; LANES], wt: &[f32], dyr: &[f32], (o0, ni, i): (usize, usize, usize)) -> f32 {
+    let mut v = lane_sum(s);
+    for (o, &y) in dyr.iter().enumerate() {
+        v += wt.get((o0 + o) * ni + i).copied().unwrap_or(0.0) * y;
     }
+    v
 }
 
 /// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
