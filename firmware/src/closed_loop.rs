@@ -10,7 +10,7 @@
 //! fw variant=h32 nh=32 ne=16 blob_bytes=44312 episodes=7
 //! fpu cpacr=0x00f00000 fpscr=0x00000000 ok
 //! decode instr=… ok
-//! transpose bytes=262144 instr=… ok          (NH = 128: the backward's transposed w_hh)
+//! transpose instr=… ok          (NH = 128: the backward's transposed w_hh attached)
 //! episode 0 strategy=tf m=1 steps=55 x_cov_milli=2500
 //! step 0 t=0 instr=… adapt=0
 //! result 0 hash=0x… rho=0x… rho_milli=… max_adapt=… expected_hash=0x… ok
@@ -24,7 +24,8 @@ use cortex_m_semihosting::hprintln;
 use static_cell::StaticCell;
 use tfstl::controller::StepError;
 use tfstl::encoder::MlpEncoder;
-use tfstl::model::ResetError;
+use tfstl::model::{NX, ResetError};
+use tfstl::nn::Lstm;
 use tfstl_episodes::fixed::{CAP, FwModel, FwScratch, FwState, NP, NS, NT};
 use tfstl_episodes::{Episode, EpisodeError, Probe, StepInfo, StrategyName, run_episode};
 
@@ -34,9 +35,6 @@ pub struct Variant {
     pub name: &'static str,
     /// The blob (16-byte aligned, in flash).
     pub blob: &'static [u8],
-    /// The blob's `w_hh` output-major (16-byte aligned, in flash), if the backward pass is
-    /// to use it (`tfstl::nn::Lstm::with_recurrent_transpose_bytes`).
-    pub recurrent_t: Option<&'static [u8]>,
     /// The episodes.
     pub episodes: &'static [Episode],
     /// The host's results, one per episode.
@@ -96,7 +94,15 @@ fn milli(v: f32) -> i64 {
     }
 }
 
-/// Runs variant `v` with the model, controller state and buffers in `static`s; never returns.
+/// What a variant does to the decoded LSTM before the episodes: `Ok(None)` nothing, or the
+/// cell with a transposed copy of its recurrent weights attached
+/// (`Lstm::with_recurrent_transpose_bytes`). A generic, so a variant that attaches nothing
+/// links none of that code (816 B of the NH = 32 image is the transposed product alone).
+pub type AttachResult<const NH: usize> =
+    Result<Option<Lstm<'static, NX, NH>>, tfstl::nn::TransposeError>;
+
+/// Runs variant `v` with the model, controller state and buffers in `static`s, after
+/// `attach` (see [`AttachResult`]); never returns.
 pub fn run<
     const NH: usize,
     const NE: usize,
@@ -104,11 +110,13 @@ pub fn run<
     const L: usize,
     const G: usize,
     const W: usize,
+    A: FnOnce(Lstm<'static, NX, NH>) -> AttachResult<NH>,
 >(
     v: &Variant,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
     st: &'static mut FwState<NH, S, L, G, W>,
     scratch: &'static mut FwScratch<NE>,
+    attach: A,
 ) -> ! {
     crate::stack::paint();
     let mut ok = true;
@@ -134,7 +142,7 @@ pub fn run<
         fpu.fpscr,
         if fpu_ok { "ok" } else { "FAILED" }
     );
-    let model = decode_into(v.blob, v.recurrent_t, model, &clock);
+    let model = decode_into(v.blob, attach, model, &clock);
     // Stack of start-up and decoding, then paint again for the control loop alone.
     let boot_stack = crate::stack::peak();
     crate::stack::paint();
@@ -200,12 +208,16 @@ pub fn run<
     crate::board::exit(ok)
 }
 
-/// Decodes the blob straight into the model's `static` (its own frame, not the loop's), with
-/// the transposed recurrent weights `recurrent_t` attached if given.
+/// Decodes the blob straight into the model's `static` (its own frame, not the loop's), then
+/// applies `attach`.
 #[inline(never)]
-fn decode_into<const NH: usize, const NE: usize>(
+fn decode_into<
+    const NH: usize,
+    const NE: usize,
+    A: FnOnce(Lstm<'static, NX, NH>) -> AttachResult<NH>,
+>(
     blob: &'static [u8],
-    recurrent_t: Option<&'static [u8]>,
+    attach: A,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
     clock: &Clock,
 ) -> &'static FwModel<'static, NH, NE> {
@@ -222,19 +234,18 @@ fn decode_into<const NH: usize, const NE: usize>(
             crate::board::exit(false)
         }
     };
-    if let Some(bytes) = recurrent_t {
-        let t0 = clock.ticks();
-        let lstm = m.policy.lstm.with_recurrent_transpose_bytes(bytes);
-        let instr = Clock::instructions(t0, clock.ticks());
-        match lstm {
-            Ok(l) => {
-                hprintln!("transpose bytes={} instr={} ok", bytes.len(), instr);
-                m.policy.lstm = l;
-            }
-            Err(e) => {
-                hprintln!("transpose FAILED {}", e);
-                crate::board::exit(false)
-            }
+    let t0 = clock.ticks();
+    let lstm = attach(m.policy.lstm);
+    let instr = Clock::instructions(t0, clock.ticks());
+    match lstm {
+        Ok(None) => {}
+        Ok(Some(l)) => {
+            hprintln!("transpose instr={} ok", instr);
+            m.policy.lstm = l;
+        }
+        Err(e) => {
+            hprintln!("transpose FAILED {}", e);
+            crate::board::exit(false)
         }
     }
     model.init(m)

@@ -19,9 +19,8 @@ fn main() -> ! {
     let v = Variant {
         name: "h32",
         blob: &blobs::H32.0,
-        recurrent_t: None,
         episodes: EPISODES,
         expected: expected::H32,
     };
-    run(&v, &MODEL, STATE.take(), SCRATCH.take())
+    run(&v, &MODEL, STATE.take(), SCRATCH.take(), |_| Ok(None))
 }

@@ -19,9 +19,12 @@ fn main() -> ! {
     let v = Variant {
         name: "h128",
         blob: &blobs::H128.0,
-        recurrent_t: Some(&blobs::H128_WHH_T.0),
         episodes: EPISODES,
         expected: expected::H128,
     };
-    run(&v, &MODEL, STATE.take(), SCRATCH.take())
+    // The backward pass takes its recurrent product from a transposed copy in flash.
+    run(&v, &MODEL, STATE.take(), SCRATCH.take(), |lstm| {
+        lstm.with_recurrent_transpose_bytes(&blobs::H128_WHH_T.0)
+            .map(Some)
+    })
 }

@@ -81,7 +81,14 @@ pub const LOCK_STEP: usize = if AVX512 { 4 } else { 2 };
 #[cfg_attr(target_arch = "arm", inline(always))]
 #[cfg_attr(not(target_arch = "arm"), inline)]
 pub fn gemv_acc(y: &mut [f32], w: &[f32], x: &[f32]) {
-    gemv_acc_blocked::<BLOCK, BLOCK2>(y, w, x);
+    // On Arm, 20 then 12 only where they leave nothing over (4 · 128 outputs); elsewhere 16
+    // then 8 (an NH = 32 LSTM's 128: 20-blocks would leave 8 to the slow per-input tail). The
+    // caller's constant length folds the choice away.
+    if cfg!(target_arch = "arm") && !matches!(y.len() % BLOCK, 0 | BLOCK2) {
+        gemv_acc_blocked::<16, 8>(y, w, x);
+    } else {
+        gemv_acc_blocked::<BLOCK, BLOCK2>(y, w, x);
+    }
 }
 
 /// [`gemv_acc`] in blocks of `K1` outputs, then of `K2` for what is left, then one [`axpy`]

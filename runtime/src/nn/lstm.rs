@@ -65,7 +65,16 @@ pub struct Lstm<'a, const NI: usize, const NH: usize> {
     pub b_hh: &'a [[f32; NH]; 4],
     /// An output-major copy of `w_hh` for [`Lstm::vjp`], if attached
     /// ([`Lstm::with_recurrent_transpose`]).
-    w_hh_t: Option<&'a RecurrentTranspose<NH>>,
+    w_hh_t: Option<Transposed<'a, NH>>,
+}
+
+/// An attached [`RecurrentTranspose`] and the product that reads it. The product is reached
+/// through this pointer, set only by [`Lstm::with_recurrent_transpose`], so an image that
+/// never attaches a copy links none of its code (816 B of the NH = 32 firmware's flash).
+#[derive(Clone, Copy, Debug)]
+struct Transposed<'a, const NH: usize> {
+    t: &'a RecurrentTranspose<NH>,
+    product: fn(&mut [f32], &[f32], &[f32]),
 }
 
 /// `w_hh` output-major: `t[gate][j][k] = w_hh[k][gate][j]`. Given to an [`Lstm`], its
@@ -140,7 +149,10 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
             }
         }
         Ok(Lstm {
-            w_hh_t: Some(t),
+            w_hh_t: Some(Transposed {
+                t,
+                product: gemv_t_transposed,
+            }),
             ..self
         })
     }
@@ -278,7 +290,7 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
         cell_vjp(s, gates, c_out, d, dz);
         let dzf = dz.as_flattened();
         match self.w_hh_t {
-            Some(t) => gemv_t_transposed(&mut d.h, t.as_flattened().as_flattened(), dzf),
+            Some(tr) => (tr.product)(&mut d.h, tr.t.as_flattened().as_flattened(), dzf),
             None => gemv_t(&mut d.h, self.w_hh.as_flattened().as_flattened(), dzf),
         }
         if let Some(dx) = dx {
