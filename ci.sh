@@ -75,9 +75,9 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
   --weights weights/coverage-h32.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 128 --ram-kib 32 --snapshot firmware/footprint-h32.txt
 
-step "firmware h128: closed loop, host = target, latency (TF, TF*-1 at M = 1), footprint snapshot"
+step "firmware h128: closed loop, host = target, TF*-3 at M = 1 within 500 ms, footprint snapshot, flash <= 1 MiB, RAM <= 128 KiB"
 timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu \
-  --weights weights/dev/coverage-h128-init.tfw --strategies tf,tfstar1 --samples 1 \
+  --weights weights/dev/coverage-h128-init.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 1024 --ram-kib 128 --snapshot firmware/footprint-h128.txt
 
 step "firmware h128 with every step's gates (h128-full-gates): host = target, TF*-3 at M = 1 within 500 ms, RAM <= 192 KiB"

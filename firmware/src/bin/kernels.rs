@@ -165,5 +165,35 @@ fn main() -> ! {
             },
         );
     });
+    // And with the closed-loop firmware's transposed copy of `w_hh` attached.
+    let Ok(lstm_t) = lstm.with_recurrent_transpose_bytes(&blobs::H128_WHH_T.0) else {
+        tfstl_firmware::board::exit(false)
+    };
+    let policy_t = tfstl::policy::Policy {
+        lstm: lstm_t,
+        ..m.policy
+    };
+    let ro_t = Rollout {
+        policy: &policy_t,
+        dynamics: &b,
+    };
+    // The same forward pass (the same bits), to refill the tape.
+    let start = Start::Cached { x, state: &st };
+    let _ = ro_t.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
+    seed_adjoints(gx);
+    count(&clock, "rollout_backward_55_window_transposed", 1, || {
+        let _ = ro_t.backward(
+            head,
+            tape_w,
+            Some(&mut *gates_w),
+            None,
+            &mut gx[..],
+            None,
+            Grads {
+                head: Some(&mut hg),
+                lstm: None,
+            },
+        );
+    });
     tfstl_firmware::board::exit(true)
 }
