@@ -104,10 +104,11 @@ pub mod h128 {
     /// Code size.
     pub const NE: usize = 16;
     /// The controller state: a tape of 7 checkpoints and segments of 8 LSTM states, and the
-    /// gates of the last 34 steps (85 KB, against 56 KB for every state and no gates, so that
-    /// the firmware fits 128 KiB of RAM), so a backward pass at t = 0 recomputes the gates of
-    /// 20 steps of 54, against all 54. With the feature `h128-full-gates` the gates of every
-    /// step (125 KB; about 165 KiB of RAM in all): no backward pass recomputes a gate.
+    /// gates of the last 37 steps (91 KB, against 56 KB for every state and no gates: the
+    /// firmware fills 128 KiB of RAM to 244 B), so a backward pass at t = 0 recomputes the
+    /// gates of 17 steps of 54, against all 54. With the feature `h128-full-gates` the gates
+    /// of every step (125 KB; about 162 KiB of RAM in all): no backward pass recomputes a
+    /// gate.
     pub type State = FwState<NH, CKPT, SEG, 1, GATE_STEPS>;
     /// Checkpoints of the tape.
     pub const CKPT: usize = 7;

@@ -10,7 +10,7 @@
 //! fw variant=h32 nh=32 ne=16 blob_bytes=44312 episodes=7
 //! fpu cpacr=0x00f00000 fpscr=0x00000000 ok
 //! decode instr=… ok
-//! transpose instr=… ok          (NH = 128: the backward's transposed w_hh attached)
+//! transpose ok                  (NH = 128: the backward's transposed w_hh attached)
 //! episode 0 strategy=tf m=1 steps=55 x_cov_milli=2500
 //! step 0 t=0 instr=… adapt=0
 //! result 0 hash=0x… rho=0x… rho_milli=… max_adapt=… expected_hash=0x… ok
@@ -97,7 +97,7 @@ fn milli(v: f32) -> i64 {
 /// What a variant does to the decoded LSTM before the episodes: `Ok(None)` nothing, or the
 /// cell with a transposed copy of its recurrent weights attached
 /// (`Lstm::with_recurrent_transpose_bytes`). A generic, so a variant that attaches nothing
-/// links none of that code (816 B of the NH = 32 image is the transposed product alone).
+/// links none of that code (the check and its error message).
 pub type AttachResult<const NH: usize> =
     Result<Option<Lstm<'static, NX, NH>>, tfstl::nn::TransposeError>;
 
@@ -234,13 +234,10 @@ fn decode_into<
             crate::board::exit(false)
         }
     };
-    let t0 = clock.ticks();
-    let lstm = attach(m.policy.lstm);
-    let instr = Clock::instructions(t0, clock.ticks());
-    match lstm {
+    match attach(m.policy.lstm) {
         Ok(None) => {}
         Ok(Some(l)) => {
-            hprintln!("transpose instr={} ok", instr);
+            hprintln!("transpose ok");
             m.policy.lstm = l;
         }
         Err(e) => {

@@ -191,7 +191,7 @@ impl<
 /// the backward pass rebuilds a segment's LSTM states from the gates the window holds with
 /// the cell update alone (no products), and recomputes the other steps' gates into the window
 /// as it goes, so only the steps before the window cost a gate evaluation: for NH = 128,
-/// T = 55, segments of 8 and 34 gate steps recompute 20 of 54 gate evaluations, in 85 KB
+/// T = 55, segments of 8 and 37 gate steps recompute 17 of 54 gate evaluations, in 91 KB
 /// (every state and no gates: all 54, in 56 KB). A step whose gates are not there is
 /// recomputed; every choice gives the same bits.
 #[derive(Clone, Debug)]

@@ -144,28 +144,8 @@ fn main() -> ! {
             },
         );
     });
-    // The same rollout and backward pass through the closed-loop firmware's tape.
-    let (tape_w, gates_w) = (TAPE_W.take(), GATES_W.take());
-    count(&clock, "rollout_forward_55_window", 1, || {
-        let start = Start::Cached { x, state: &st };
-        let _ = ro.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
-    });
-    seed_adjoints(gx);
-    count(&clock, "rollout_backward_55_window", 1, || {
-        let _ = ro.backward(
-            head,
-            tape_w,
-            Some(&mut *gates_w),
-            None,
-            &mut gx[..],
-            None,
-            Grads {
-                head: Some(&mut hg),
-                lstm: None,
-            },
-        );
-    });
-    // And with the closed-loop firmware's transposed copy of `w_hh` attached.
+    // The same rollout and backward pass through the closed-loop firmware's tape, then with
+    // its transposed copy of `w_hh` attached too.
     let Ok(lstm_t) = lstm.with_recurrent_transpose_bytes(&blobs::H128_WHH_T.0) else {
         tfstl_firmware::board::exit(false)
     };
@@ -177,23 +157,33 @@ fn main() -> ! {
         policy: &policy_t,
         dynamics: &b,
     };
-    // The same forward pass (the same bits), to refill the tape.
-    let start = Start::Cached { x, state: &st };
-    let _ = ro_t.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
-    seed_adjoints(gx);
-    count(&clock, "rollout_backward_55_window_transposed", 1, || {
-        let _ = ro_t.backward(
-            head,
-            tape_w,
-            Some(&mut *gates_w),
-            None,
-            &mut gx[..],
-            None,
-            Grads {
-                head: Some(&mut hg),
-                lstm: None,
-            },
-        );
+    let (tape_w, gates_w) = (TAPE_W.take(), GATES_W.take());
+    count(&clock, "rollout_forward_55_window", 1, || {
+        let start = Start::Cached { x, state: &st };
+        let _ = ro.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
     });
+    for (name, r) in [
+        ("rollout_backward_55_window", &ro),
+        ("rollout_backward_55_window_transposed", &ro_t),
+    ] {
+        // The forward pass again (the same bits with either rollout) to refill the tape.
+        let start = Start::Cached { x, state: &st };
+        let _ = r.forward(head, start, &w, None, tape_w, Some(&mut *gates_w));
+        seed_adjoints(gx);
+        count(&clock, name, 1, || {
+            let _ = r.backward(
+                head,
+                tape_w,
+                Some(&mut *gates_w),
+                None,
+                &mut gx[..],
+                None,
+                Grads {
+                    head: Some(&mut hg),
+                    lstm: None,
+                },
+            );
+        });
+    }
     tfstl_firmware::board::exit(true)
 }
