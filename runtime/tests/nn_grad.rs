@@ -280,6 +280,31 @@ fn a_wrong_recurrent_transpose_is_refused() {
     t[2][5][3] = p.w_hh[3][2][5];
     let bytes: &[u8] = bytemuck::cast_slice(t.as_flattened().as_flattened());
     assert!(l.with_recurrent_transpose_bytes(bytes).is_ok());
+    // The copy stays tied to the `w_hh` it was checked against: pointed at other weights,
+    // the cell reads those (the same bits as a cell that never had a copy).
+    let q = random_lstm(&mut rng);
+    let mut moved = l.with_recurrent_transpose(&t).expect("the transpose");
+    moved.w_hh = &q.w_hh;
+    assert!(!moved.has_recurrent_transpose());
+    let fresh = tfstl::nn::Lstm::new(&p.w_ih, &q.w_hh, &p.b_ih, &p.b_hh);
+    let x: [f32; LI] = rng.array(1.5);
+    let s = LstmState {
+        h: rng.array(0.9),
+        c: rng.array(1.5),
+    };
+    let mut out = LstmState::zeros();
+    let mut gates: Gates<LH> = [[0.0; LH]; 4];
+    fresh.step(&x, &s, &mut out, &mut gates);
+    let dh = |c: &tfstl::nn::Lstm<'_, LI, LH>| {
+        let mut d = LstmState {
+            h: [0.5; LH],
+            c: [0.25; LH],
+        };
+        let mut dz = [[0.0; LH]; 4];
+        c.vjp(&x, &s, &gates, &out.c, &mut d, None, None, &mut dz);
+        d.h.map(f32::to_bits)
+    };
+    assert_eq!(dh(&moved), dh(&fresh));
     let mut shifted = vec![0u8; bytes.len() + 1];
     shifted[1..].copy_from_slice(bytes);
     for bad in [&bytes[..bytes.len() - 4], &bytes[4..], &shifted[1..]] {

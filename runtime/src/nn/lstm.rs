@@ -68,11 +68,13 @@ pub struct Lstm<'a, const NI: usize, const NH: usize> {
     w_hh_t: Option<Transposed<'a, NH>>,
 }
 
-/// An attached [`RecurrentTranspose`] and the product that reads it. The product is reached
-/// through this pointer, set only by [`Lstm::with_recurrent_transpose`], so an image that
-/// never attaches a copy links none of its code (816 B of the NH = 32 firmware's flash).
+/// An attached [`RecurrentTranspose`], the `w_hh` it was checked against, and the product
+/// that reads it. The product is reached through this pointer, set only by
+/// [`Lstm::with_recurrent_transpose`], so an image that never attaches a copy links none of
+/// its code (816 B of the NH = 32 firmware's flash).
 #[derive(Clone, Copy, Debug)]
 struct Transposed<'a, const NH: usize> {
+    of: &'a [[[f32; NH]; 4]; NH],
     t: &'a RecurrentTranspose<NH>,
     product: fn(&mut [f32], &[f32], &[f32]),
 }
@@ -134,7 +136,9 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
     }
 
     /// The cell with `t`, checked bit for bit to be `w_hh` transposed, for its backward
-    /// pass's recurrent product (see [`RecurrentTranspose`]). Gradients keep their bits.
+    /// pass's recurrent product (see [`RecurrentTranspose`]). Gradients keep their bits. The
+    /// copy stays tied to this `w_hh`: if the field is later pointed at other weights, the
+    /// backward pass goes back to reading `w_hh` itself.
     pub fn with_recurrent_transpose(
         self,
         t: &'a RecurrentTranspose<NH>,
@@ -150,6 +154,7 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
         }
         Ok(Lstm {
             w_hh_t: Some(Transposed {
+                of: self.w_hh,
                 t,
                 product: gemv_t_transposed,
             }),
@@ -166,9 +171,17 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
         self.with_recurrent_transpose(t)
     }
 
-    /// Whether a transposed copy of `w_hh` is attached.
+    /// Whether a transposed copy of the current `w_hh` is attached.
     pub fn has_recurrent_transpose(&self) -> bool {
-        self.w_hh_t.is_some()
+        self.transposed().is_some()
+    }
+
+    /// The attached copy, if it is still of the current `w_hh`.
+    #[inline]
+    fn transposed(&self) -> Option<&Transposed<'a, NH>> {
+        self.w_hh_t
+            .as_ref()
+            .filter(|tr| core::ptr::eq(tr.of, self.w_hh))
     }
 }
 
@@ -289,7 +302,7 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     ) {
         cell_vjp(s, gates, c_out, d, dz);
         let dzf = dz.as_flattened();
-        match self.w_hh_t {
+        match self.transposed() {
             Some(tr) => (tr.product)(&mut d.h, tr.t.as_flattened().as_flattened(), dzf),
             None => gemv_t(&mut d.h, self.w_hh.as_flattened().as_flattened(), dzf),
         }
