@@ -105,7 +105,7 @@ pub mod h128 {
     pub const NE: usize = 16;
     /// The controller state: a tape of 7 checkpoints and segments of 8 LSTM states, and the
     /// gates of the last 37 steps (91 KB, against 56 KB for every state and no gates: the
-    /// firmware fills 128 KiB of RAM to 244 B), so a backward pass at t = 0 recomputes the
+    /// firmware fills 128 KiB of RAM to 232 B), so a backward pass at t = 0 recomputes the
     /// gates of 17 steps of 54, against all 54. With the feature `h128-full-gates` the gates
     /// of every step (125 KB; about 162 KiB of RAM in all): no backward pass recomputes a
     /// gate.
