@@ -21,7 +21,7 @@
 //! per backward step): the NH = 32 firmware's tape is 6.1 KB instead of 16.6 KB. In between, a
 //! [`GateTape`] of the last `W < T` steps beside a checkpointed tape spares the gate
 //! evaluations of those steps, and rebuilds their states without products: the NH = 128
-//! firmware's 85 KB recompute 20 of 54 gate evaluations per backward pass. The LSTM inputs and
+//! firmware's 91 KB recompute 17 of 54 gate evaluations per backward pass. The LSTM inputs and
 //! the applied controls are not stored: the backward pass recomputes them from the states,
 //! controls and disturbances with the forward pass's code.
 

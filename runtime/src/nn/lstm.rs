@@ -81,7 +81,7 @@ struct Transposed<'a, const NH: usize> {
 
 /// `w_hh` output-major: `t[gate][j][k] = w_hh[k][gate][j]`. Given to an [`Lstm`], its
 /// backward pass takes the recurrent product from it ([`super::kernel::gemv_t_transposed`]):
-/// on the M4F an NH = 128 product takes 152 728 instructions against 180 160, the same bits,
+/// on the M4F an NH = 128 product takes 152 728 instructions against 180 164, the same bits,
 /// for the price of the copy (256 KiB at NH = 128, e.g. in flash).
 pub type RecurrentTranspose<const NH: usize> = [[[f32; NH]; NH]; 4];
 
