@@ -45,7 +45,7 @@ pub struct LatencyArgs {
     #[arg(long, value_name = "DIR")]
     firmware: Option<PathBuf>,
     /// QEMU: cargo features of the firmware build, comma-separated (`h128-full-gates`: the
-    /// NH = 128 tape keeps every step's gates, for a part with at least 168 KiB of RAM).
+    /// NH = 128 tape keeps every step's gates, for a part with at least 162 KiB of RAM).
     #[arg(long, value_name = "LIST", default_value = "")]
     firmware_features: String,
     /// QEMU: core clock for converting instructions to time.
