@@ -292,30 +292,43 @@ pub fn gemv_t_transposed_blocked<const K1: usize, const K2: usize>(
     wt: &[f32],
     dy: &[f32],
 ) {
-    debug_assert_eq!(wt.len(), dx.len() * dy.len());
+    let ni = dx.len();
+    debug_assert_eq!(wt.len(), ni * dy.len());
+    if ni == 0 {
+        return;
+    }
     let i0 = t_blocks::<K1>(dx, 0, wt, dy);
     let i0 = t_blocks::<K2>(dx, i0, wt, dy);
-    t_blocks::<1>(dx, i0, wt, dy);
+    let nc = dy.len() / LANES;
+    let (dyc, dyr) = dy.as_chunks::<LANES>();
+    for (i, d) in dx.iter_mut().enumerate().skip(i0) {
+        let mut s = [0.0f32; LANES];
+        for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
+            for l in 0..LANES {
+                s[l] += rows.get(l * ni + i).copied().unwrap_or(0.0) * yc[l];
+            }
+        }
+        *d = t_finish(&s, wt, dyr, (nc * LANES, ni, i));
+    }
 }
 
 /// [`gemv_t_transposed_blocked`]'s inputs from `i0` in blocks of `K`; returns where the
-/// blocks end. Each input's sum: its lanes by [`lane_sum`], then the outputs beyond the last
-/// full chunk of `dy` in index order.
+/// blocks end.
 #[inline(always)]
 fn t_blocks<const K: usize>(dx: &mut [f32], i0: usize, wt: &[f32], dy: &[f32]) -> usize {
     let ni = dx.len();
     let Some(ds) = dx.get_mut(i0..) else {
         return i0;
     };
+    let nc = dy.len() / LANES;
     let (dyc, dyr) = dy.as_chunks::<LANES>();
-    let o0 = dyc.len() * LANES;
     let (blocks, tail) = ds.as_chunks_mut::<K>();
     for (b, db) in blocks.iter_mut().enumerate() {
         let c0 = i0 + b * K;
         let mut part = [[0.0f32; K]; LANES];
         for (l, acc) in part.iter_mut().enumerate() {
             let mut a = [0.0f32; K];
-            for (rows, yc) in wt.chunks_exact(LANES * ni).zip(dyc) {
+            for (rows, yc) in wt.chunks_exact(LANES * ni).zip(&dyc[..nc]) {
                 let Some(wb) = rows.get(l * ni + c0..l * ni + c0 + K) else {
                     continue;
                 };
@@ -328,14 +341,21 @@ fn t_blocks<const K: usize>(dx: &mut [f32], i0: usize, wt: &[f32], dy: &[f32]) -
         }
         for (r, d) in db.iter_mut().enumerate() {
             let s: [f32; LANES] = core::array::from_fn(|l| part[l][r]);
-            let mut v = lane_sum(&s);
-            for (o, &y) in dyr.iter().enumerate() {
-                v += wt.get((o0 + o) * ni + c0 + r).copied().unwrap_or(0.0) * y;
-            }
-            *d = v;
+            *d = t_finish(&s, wt, dyr, (nc * LANES, ni, c0 + r));
         }
     }
     ni - tail.len()
+}
+
+/// The end of input `i`'s sum in [`gemv_t_transposed`]: the lanes `s` by [`lane_sum`], then
+/// the outputs from `o0` (the tail `dyr` beyond the last full chunk) in index order.
+#[inline(always)]
+fn t_finish(s: &[f32; LANES], wt: &[f32], dyr: &[f32], (o0, ni, i): (usize, usize, usize)) -> f32 {
+    let mut v = lane_sum(s);
+    for (o, &y) in dyr.iter().enumerate() {
+        v += wt.get((o0 + o) * ni + i).copied().unwrap_or(0.0) * y;
+    }
+    v
 }
 
 /// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
