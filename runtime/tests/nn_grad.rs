@@ -7,8 +7,8 @@ use common::Rng;
 use common::*;
 use proptest::prelude::*;
 use tfstl::nn::kernel::{
-    LANES, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_pairs,
-    gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
+    LANES, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_many_rows,
+    gemv_t_pairs, gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
 };
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
@@ -571,8 +571,9 @@ proptest! {
         }
     }
 
-    /// `gemv_t_many` gives each of its three adjoints the bits of a `dot` per row (input
-    /// counts around its groups of four rows, lengths around the lanes).
+    /// `gemv_t_many` and its row-group form (groups of 1, 4 and 8 rows) give each of three
+    /// adjoints the bits of a `dot` per row (input counts around the groups, lengths around
+    /// the lanes).
     #[test]
     fn gemv_t_many_is_a_dot_per_row_and_adjoint(
         (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
@@ -581,13 +582,22 @@ proptest! {
             prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
         ))
     ) {
-        let mut got = vec![vec![f32::NAN; ni]; 3];
-        let [g0, g1, g2] = &mut got[..] else { unreachable!() };
-        gemv_t_many(&mut [&mut g0[..], &mut g1[..], &mut g2[..]], &w, &[&dy[0], &dy[1], &dy[2]]);
-        for (b, g) in got.iter().enumerate() {
-            for i in 0..ni {
-                let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
-                prop_assert_eq!(g[i].to_bits(), want.to_bits(), "adjoint {}, row {}", b, i);
+        type Many = fn(&mut [&mut [f32]; 3], &[f32], &[&[f32]; 3]);
+        let kernels: [(&str, Many); 4] = [
+            ("gemv_t_many", gemv_t_many::<3>),
+            ("rows 1", gemv_t_many_rows::<3, 1>),
+            ("rows 4", gemv_t_many_rows::<3, 4>),
+            ("rows 8", gemv_t_many_rows::<3, 8>),
+        ];
+        for (name, kernel) in kernels {
+            let mut got = vec![vec![f32::NAN; ni]; 3];
+            let [g0, g1, g2] = &mut got[..] else { unreachable!() };
+            kernel(&mut [&mut g0[..], &mut g1[..], &mut g2[..]], &w, &[&dy[0], &dy[1], &dy[2]]);
+            for (b, g) in got.iter().enumerate() {
+                for i in 0..ni {
+                    let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
+                    prop_assert_eq!(g[i].to_bits(), want.to_bits(), "{}: adjoint {}, row {}", name, b, i);
+                }
             }
         }
     }

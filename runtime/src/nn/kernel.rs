@@ -51,11 +51,12 @@ const BLOCK2: usize = if cfg!(target_arch = "arm") { 12 } else { BLOCK };
 
 /// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
 /// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
-/// eight samples at once); SSE2 with two: 16 against 8.
+/// eight samples at once); AVX2 with four: 16 (8 accumulators; 32 would need all 16
+/// registers); SSE2 with two: 16 against 8.
 const MANY_BLOCK: usize = if AVX512 {
     64
 } else if AVX2 {
-    32
+    16
 } else {
     16
 };
@@ -67,9 +68,11 @@ const T_ROWS: usize = if AVX2 { 8 } else { 4 };
 /// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
 /// for each, and a gradient back-propagates in lock step when it has a gate tape for each too
 /// ([`gemv_t_many`]'s `B`): four with AVX-512 (0.49 against 0.55 ms for two at M = 4; eight
-/// in four-sample groups over L1-resident rows gained nothing), else two (four tapes crowded
-/// the weights out of a 512 KiB L2 on Zen 1).
-pub const LOCK_STEP: usize = if AVX512 { 4 } else { 2 };
+/// in four-sample groups over L1-resident rows gained nothing) and with AVX2 (Zen 3: rollout
+/// + ρ at NH = 128, M = 16 2.98 against 3.76 ms for two, the worst-case TF*-3 step at M = 4
+/// with a tape per sample 5.66 against 6.44 ms), else two (four tapes crowded the weights out
+/// of a 512 KiB L2 on Zen 1).
+pub const LOCK_STEP: usize = if AVX512 || AVX2 { 4 } else { 2 };
 
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
 ///
@@ -373,6 +376,9 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
         }
         return;
     }
+    if !AVX512 {
+        return gemv_t_many_rows::<B, T_ROWS>(dx, w, dy);
+    }
     let nc = n / LANES;
     let Some(chunks) = cut_chunks(dy, nc) else {
         return;
@@ -413,6 +419,52 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
                 *v = dot(row, y);
             }
         }
+    }
+}
+
+/// [`gemv_t_many`] `R` rows at a time, each group taken by every adjoint in turn
+/// ([`dot_rows`], as [`gemv_t_rows`]): the group's rows come from L2 for the first adjoint and
+/// from L1 for the others, and each adjoint's loop is [`gemv_t_rows`]' vectorised one (four
+/// adjoints' partial sums in registers at once vectorised badly with AVX2: 2-float halves,
+/// and a gradient at NH = 128, M = 4 with a tape per sample took 3.3 ms against 2.0 ms one
+/// sample at a time). Every `dx[b][i]` is a [`dot`], bit for bit.
+#[doc(hidden)]
+#[inline]
+pub fn gemv_t_many_rows<const B: usize, const R: usize>(
+    dx: &mut [&mut [f32]; B],
+    w: &[f32],
+    dy: &[&[f32]; B],
+) {
+    let n = dy.first().map_or(0, |d| d.len());
+    if n == 0 {
+        for d in dx.iter_mut() {
+            d.fill(0.0);
+        }
+        return;
+    }
+    let mut rows = w.chunks_exact(n);
+    let mut i = 0;
+    loop {
+        let group: [Option<&[f32]>; R] = core::array::from_fn(|_| rows.next());
+        let k = group.iter().take_while(|r| r.is_some()).count();
+        if k == R {
+            let group = group.map(|r| r.unwrap_or(&[]));
+            for (d, y) in dx.iter_mut().zip(dy) {
+                if let Some(dr) = d.get_mut(i..i + R) {
+                    dr.copy_from_slice(&dot_rows(&group, y));
+                }
+            }
+            i += R;
+            continue;
+        }
+        for (r, row) in group.iter().take(k).enumerate() {
+            for (d, y) in dx.iter_mut().zip(dy) {
+                if let (Some(v), Some(row)) = (d.get_mut(i + r), row) {
+                    *v = dot(row, y);
+                }
+            }
+        }
+        return;
     }
 }
 
