@@ -68,9 +68,9 @@ const T_ROWS: usize = if AVX2 { 8 } else { 4 };
 /// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
 /// for each, and a gradient back-propagates in lock step when it has a gate tape for each too
 /// ([`gemv_t_many`]'s `B`): four with AVX-512 (0.49 against 0.55 ms for two at M = 4; eight
-/// in four-sample groups over L1-resident rows gained nothing) and with AVX2 (Zen 3: rollout
-/// + ρ at NH = 128, M = 16 2.98 against 3.76 ms for two, the worst-case TF*-3 step at M = 4
-/// with a tape per sample 5.66 against 6.44 ms), else two (four tapes crowded the weights out
+/// in four-sample groups over L1-resident rows gained nothing) and with AVX2 (Zen 3:
+/// rollout + ρ at NH = 128, M = 16 2.98 against 3.76 ms for two, the worst-case TF*-3 step
+/// at M = 4 with a tape per sample 5.66 against 6.44 ms), else two (four tapes crowded the weights out
 /// of a 512 KiB L2 on Zen 1).
 pub const LOCK_STEP: usize = if AVX512 || AVX2 { 4 } else { 2 };
 
