@@ -26,7 +26,8 @@ use std::time::{Duration, Instant};
 use tfstl::adapt::{AdaptBuffers, AdaptConfig, Estimate};
 use tfstl::controller::{Controller, ControllerState, Strategy};
 use tfstl::dynamics::{Bicycle, Dynamics};
-use tfstl::nn::{DenseParams, LstmParams, LstmState, ParamSet};
+use tfstl::nn::kernel::PACK;
+use tfstl::nn::{DenseParams, LstmParams, LstmState, PackRow, ParamSet, pack_rows};
 use tfstl::policy::{Policy, Standardise};
 use tfstl::rollout::{GateTape, Rollout, Start};
 use tfstl::stl::{Cmp, Formula, Interval, Mode, SignalMap, SignalSet};
@@ -98,6 +99,9 @@ struct Setup<const NH: usize> {
     /// The LSTM state after consuming `X0` from `init`.
     cached: LstmState<NH>,
     w: Box<[[[f32; NU]; T]; MCAP]>,
+    /// The LSTM's packed copy (`nn::LstmPack`), which the benched policy uses unless
+    /// `TFSTL_BENCH_UNPACKED` is set (for side-by-side runs).
+    pack: Vec<PackRow>,
 }
 
 impl<const NH: usize> Setup<NH> {
@@ -133,19 +137,28 @@ impl<const NH: usize> Setup<NH> {
         let mut gates = [[0.0; NH]; 4];
         let xin = standardise().apply(&X0);
         lstm.view().step_in_place(&xin, &mut cached, &mut gates);
+        let mut pack = vec![[0.0; PACK]; pack_rows(NX, NH)];
+        lstm.view().pack_into(&mut pack).expect("the LSTM packs");
         Setup {
             lstm,
             head,
             init,
             cached,
             w,
+            pack,
         }
     }
 
-    fn policy(&self) -> Policy<'_, NX, NU, NH> {
+    /// The policy, with the packed LSTM copy if `packed`.
+    fn policy(&self, packed: bool) -> Policy<'_, NX, NU, NH> {
         let (u_lo, u_hi) = Bicycle::PAPER.control_bounds();
+        let lstm = self.lstm.view();
         Policy {
-            lstm: self.lstm.view(),
+            lstm: if packed {
+                lstm.with_pack(&self.pack).expect("its own packed copy")
+            } else {
+                lstm
+            },
             head: self.head.view(),
             input: standardise(),
             u_lo,
@@ -210,15 +223,25 @@ fn formula() -> Formula<CAP> {
 struct Ctx<'a, const NH: usize> {
     s: &'a Setup<NH>,
     policy: Policy<'a, NX, NU, NH>,
+    /// The policy without the packed copy, for the checks.
+    plain: Policy<'a, NX, NU, NH>,
     formula: &'a Formula<CAP>,
     signals: &'a SignalSet<NS>,
 }
 
 impl<'a, const NH: usize> Ctx<'a, NH> {
     fn estimate(&'a self, m: usize) -> Estimate<'a, 'a, Bicycle, NX, NU, NH, T, CAP, NS> {
+        self.estimate_with(&self.policy, m)
+    }
+
+    fn estimate_with(
+        &'a self,
+        policy: &'a Policy<'a, NX, NU, NH>,
+        m: usize,
+    ) -> Estimate<'a, 'a, Bicycle, NX, NU, NH, T, CAP, NS> {
         Estimate {
             rollout: Rollout {
-                policy: &self.policy,
+                policy,
                 dynamics: &Bicycle::PAPER,
             },
             formula: self.formula,
@@ -258,6 +281,15 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
         for m in MS {
             let est = self.estimate(m);
             let rho = est.value(self.s.head.view(), &mut buf).expect("estimate");
+            let rho_plain = self
+                .estimate_with(&self.plain, m)
+                .value(self.s.head.view(), &mut buf)
+                .expect("estimate");
+            assert_eq!(
+                rho.to_bits(),
+                rho_plain.to_bits(),
+                "the packed copy changes no bit"
+            );
             let mut tapes = Box::new(BufTapes::<NH>::new());
             let rho_tapes = est.value(self.s.head.view(), &mut tapes).expect("estimate");
             assert_eq!(
@@ -404,15 +436,18 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
 fn benches(c: &mut Criterion) {
     let (s32, s128) = (Setup::<32>::new(), Setup::<128>::new());
     let (formula, signals) = (formula(), signals());
+    let packed = std::env::var_os("TFSTL_BENCH_UNPACKED").is_none();
     let c32 = Ctx {
         s: &s32,
-        policy: s32.policy(),
+        policy: s32.policy(packed),
+        plain: s32.policy(false),
         formula: &formula,
         signals: &signals,
     };
     let c128 = Ctx {
         s: &s128,
-        policy: s128.policy(),
+        policy: s128.policy(packed),
+        plain: s128.policy(false),
         formula: &formula,
         signals: &signals,
     };

@@ -7,12 +7,12 @@ use common::Rng;
 use common::*;
 use proptest::prelude::*;
 use tfstl::nn::kernel::{
-    LANES, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_many_rows,
-    gemv_t_pairs, gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
+    LANES, LOCK_STEP, PACK, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many,
+    gemv_t_many_rows, gemv_t_pairs, gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
 };
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
-    ParamSet, RecurrentTranspose, TransposeError, act,
+    PackError, ParamSet, RecurrentTranspose, TransposeError, act, pack_rows,
 };
 
 // Tolerance table (absolute, relative) for this file.
@@ -313,6 +313,123 @@ fn a_wrong_recurrent_transpose_is_refused() {
             TransposeError::Layout
         );
     }
+}
+
+/// With a packed copy attached, an `NI → NH` cell's gates (one sample, `LOCK_STEP` samples
+/// at once, and three) have the bits of the plain cell's.
+fn packed_gates_same_bits<const NI: usize, const NH: usize>(
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    let mut rng = Rng(seed);
+    let mut p = Box::new(LstmParams::<NI, NH>::zeros());
+    rng.params(&mut *p, 0.6);
+    let plain = p.view();
+    let mut rows = vec![[0.0f32; PACK]; pack_rows(NI, NH)];
+    plain.pack_into(&mut rows).expect("packs");
+    let packed = plain.with_pack(&rows).expect("its own copy");
+    prop_assert!(packed.has_pack() && !plain.has_pack());
+    let xs: [[f32; NI]; 4] = core::array::from_fn(|_| rng.array(1.5));
+    let hs: [[f32; NH]; 4] = core::array::from_fn(|_| rng.array(0.9));
+    let bits = |g: &Gates<NH>| {
+        g.as_flattened()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    };
+    let mut want = [[[0.0f32; NH]; 4]; 4];
+    for ((w, x), h) in want.iter_mut().zip(&xs).zip(&hs) {
+        plain.gates(x, h, w);
+    }
+    let mut one = [[0.0f32; NH]; 4];
+    packed.gates(&xs[1], &hs[1], &mut one);
+    prop_assert_eq!(bits(&one), bits(&want[1]));
+    let mut many = [[[f32::NAN; NH]; 4]; LOCK_STEP];
+    packed.gates_many(
+        &core::array::from_fn(|b| &xs[b % 4]),
+        &core::array::from_fn(|b| &hs[b % 4]),
+        &mut many.each_mut(),
+    );
+    for (b, g) in many.iter().enumerate() {
+        prop_assert_eq!(bits(g), bits(&want[b % 4]), "sample {} of LOCK_STEP", b);
+    }
+    let mut three = [[[f32::NAN; NH]; 4]; 3];
+    packed.gates_many(
+        &core::array::from_fn(|b| &xs[b]),
+        &core::array::from_fn(|b| &hs[b]),
+        &mut three.each_mut(),
+    );
+    for (b, g) in three.iter().enumerate() {
+        prop_assert_eq!(bits(g), bits(&want[b]), "sample {} of three", b);
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(CASES))]
+
+    /// The packed forward products change no bit: one block (NH = 8) and three (NH = 24),
+    /// and the paper's cell (4 → 128: sixteen).
+    #[test]
+    fn lstm_gates_with_a_packed_copy_are_bit_identical(seed in any::<u64>()) {
+        packed_gates_same_bits::<3, 8>(seed)?;
+        packed_gates_same_bits::<5, 24>(seed)?;
+        packed_gates_same_bits::<4, 128>(seed)?;
+    }
+}
+
+/// A packed copy of the wrong length, of a cell whose `4·NH` is not a multiple of `PACK`, or
+/// with one weight off is refused with the right error; one left behind by repointing a
+/// weight field is not used.
+#[test]
+fn a_wrong_packed_copy_is_refused() {
+    let mut rng = Rng(11);
+    // LH = 11: 44 pre-activations, not whole blocks.
+    let odd = random_lstm(&mut rng);
+    let mut none = vec![[0.0f32; PACK]; pack_rows(LI, LH)];
+    assert_eq!(odd.view().pack_into(&mut none), Err(PackError::Shape));
+    assert_eq!(odd.view().with_pack(&none).unwrap_err(), PackError::Shape);
+    let mut p = Box::new(LstmParams::<LI, 16>::zeros());
+    rng.params(&mut *p, 0.6);
+    let l = p.view();
+    let mut rows = vec![[0.0f32; PACK]; pack_rows(LI, 16)];
+    assert_eq!(rows.len(), (LI + 16) * 2);
+    assert_eq!(l.pack_into(&mut rows[1..]), Err(PackError::Shape));
+    l.pack_into(&mut rows).expect("packs");
+    assert_eq!(l.with_pack(&rows[1..]).unwrap_err(), PackError::Shape);
+    // Block 1 (outputs 32..64), row LI + 2 (h input 2), column 5: output 37, gate 2, unit 5.
+    let at = LI + 16 + LI + 2;
+    rows[at][5] = f32::from_bits(rows[at][5].to_bits() ^ 1);
+    let e = l.with_pack(&rows).unwrap_err();
+    assert_eq!(
+        e,
+        PackError::Mismatch {
+            row: LI + 2,
+            col: 37
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "packed LSTM weights differ from the cell's at input {}, output 37",
+            LI + 2
+        )
+    );
+    assert_eq!(rows[at][5], f32::from_bits(p.w_hh[2][2][5].to_bits() ^ 1));
+    rows[at][5] = p.w_hh[2][2][5];
+    let mut moved = l.with_pack(&rows).expect("the copy");
+    let mut q = Box::new(LstmParams::<LI, 16>::zeros());
+    rng.params(&mut *q, 0.6);
+    moved.w_ih = &q.w_ih;
+    assert!(!moved.has_pack());
+    let fresh = tfstl::nn::Lstm::new(&q.w_ih, &p.w_hh, &p.b_ih, &p.b_hh);
+    let (x, h): ([f32; LI], [f32; 16]) = (rng.array(1.5), rng.array(0.9));
+    let (mut a, mut b) = ([[0.0f32; 16]; 4], [[0.0f32; 16]; 4]);
+    moved.gates(&x, &h, &mut a);
+    fresh.gates(&x, &h, &mut b);
+    assert_eq!(
+        a.map(|g| g.map(f32::to_bits)),
+        b.map(|g| g.map(f32::to_bits))
+    );
 }
 
 /// Steps of the BPTT test.

@@ -53,13 +53,7 @@ const BLOCK2: usize = if cfg!(target_arch = "arm") { 12 } else { BLOCK };
 /// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
 /// eight samples at once); AVX2 with four: 16 (8 accumulators; 32 would need all 16
 /// registers); SSE2 with two: 16 against 8.
-const MANY_BLOCK: usize = if AVX512 {
-    64
-} else if AVX2 {
-    16
-} else {
-    16
-};
+const MANY_BLOCK: usize = if AVX512 { 64 } else { 16 };
 
 /// Rows per pass of [`gemv_t_rows`] in [`gemv_t`] on the host: 8 with AVX-512 (against 4 and
 /// 16) and AVX2 (full-tape backward at M = 1: 0.41 against 0.67 ms with 4), else 4.
@@ -195,6 +189,76 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
         for (row, &xi) in w.chunks_exact(n).zip(x.iter()) {
             if let Some(wt) = row.get(t0..) {
                 axpy(yt, xi, wt);
+            }
+        }
+    }
+}
+
+/// Outputs per block of a packed copy of an LSTM's weights ([`gemv_acc_packed`],
+/// `nn::LstmPack`).
+pub const PACK: usize = 32;
+
+/// [`gemv_acc`] of an LSTM's two products at once, from a packed copy `p` of `[w_ih; w_hh]`,
+/// for `B` input and hidden vectors: `ys[b][o] += Σ_i xs[b][i] · w_ih[i·n + o]`, then
+/// `+= Σ_k hs[b][k] · w_hh[k·n + o]`, in index order, bit for bit two [`gemv_acc`] calls.
+///
+/// `p` holds the weights in blocks of [`PACK`] outputs: block `q`'s `NI + NH` rows are
+/// consecutive, row `r` the weights from input `r` (the `x` then the `h` ones) to outputs
+/// `q·PACK ..`. Each block streams from memory in order, where [`gemv_acc`] reads a few
+/// floats from rows 2 KiB apart. On Zen 3 (AVX2) the NH = 128 products for four samples took
+/// 7.0 µs against 9.4 µs with [`gemv_acc_many`], one sample's 2.6 µs against 4.7 µs. A block
+/// is taken 32 outputs at a time for up to three samples, 16 for four or more.
+#[inline]
+pub fn gemv_acc_packed<const B: usize, const NI: usize, const NH: usize>(
+    ys: &mut [&mut [f32]; B],
+    p: &[[f32; PACK]],
+    xs: &[&[f32; NI]; B],
+    hs: &[&[f32; NH]; B],
+) {
+    if B >= 4 && !AVX512 {
+        packed_blocks::<B, NI, NH, 16>(ys, p, xs, hs);
+    } else {
+        packed_blocks::<B, NI, NH, 32>(ys, p, xs, hs);
+    }
+}
+
+/// [`gemv_acc_packed`] with `SUB` outputs of a block at a time (`SUB` divides [`PACK`]).
+/// Outputs of a short `ys` or rows missing from a short `p` are left as they are.
+#[inline(always)]
+fn packed_blocks<const B: usize, const NI: usize, const NH: usize, const SUB: usize>(
+    ys: &mut [&mut [f32]; B],
+    p: &[[f32; PACK]],
+    xs: &[&[f32; NI]; B],
+    hs: &[&[f32; NH]; B],
+) {
+    let xt: [[f32; B]; NI] = core::array::from_fn(|i| core::array::from_fn(|b| xs[b][i]));
+    let ht: [[f32; B]; NH] = core::array::from_fn(|k| core::array::from_fn(|b| hs[b][k]));
+    for (q, block) in p.chunks_exact(NI + NH).enumerate() {
+        let (bx, bh) = block.split_at(NI);
+        for s in 0..PACK / SUB {
+            let cols = q * PACK + s * SUB..q * PACK + (s + 1) * SUB;
+            let mut acc = [[0.0f32; SUB]; B];
+            for (a, y) in acc.iter_mut().zip(ys.iter()) {
+                if let Some(yb) = y.get(cols.clone()) {
+                    a.copy_from_slice(yb);
+                }
+            }
+            for (rows, inputs) in [(bx, &xt[..]), (bh, &ht[..])] {
+                for (row, xr) in rows.iter().zip(inputs) {
+                    let Some(r) = row.as_chunks::<SUB>().0.get(s) else {
+                        continue;
+                    };
+                    for (a, &xi) in acc.iter_mut().zip(xr) {
+                        for k in 0..SUB {
+                            a[k] += r[k] * xi;
+                        }
+                    }
+                }
+            }
+            for (a, y) in acc.iter().zip(ys.iter_mut()) {
+                if let Some(yb) = y.get_mut(cols.clone()) {
+                    yb.copy_from_slice(a);
+                }
             }
         }
     }

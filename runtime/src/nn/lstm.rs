@@ -11,10 +11,15 @@
 //! [`Lstm::step`]) or recomputed from `(x, h)` with [`Lstm::gates`] ("recompute" tape). Both
 //! give bit-identical gradients because the gates come from the same code.
 
+mod pack;
+
+pub use pack::{LstmPack, PackError, PackRow, pack_rows};
+
 use super::ParamSet;
 use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
 use super::kernel::{
-    add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_transposed, ger_acc,
+    LOCK_STEP, add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_transposed,
+    ger_acc,
 };
 
 /// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
@@ -66,6 +71,9 @@ pub struct Lstm<'a, const NI: usize, const NH: usize> {
     /// An output-major copy of `w_hh` for [`Lstm::vjp`], if attached
     /// ([`Lstm::with_recurrent_transpose`]).
     w_hh_t: Option<Transposed<'a, NH>>,
+    /// A packed copy of both weight matrices for the forward products, if attached
+    /// ([`Lstm::with_pack`]).
+    pack: Option<pack::Packed<'a, NI, NH>>,
 }
 
 /// An attached [`RecurrentTranspose`], the `w_hh` it was checked against, and the product
@@ -132,6 +140,7 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
             b_ih,
             b_hh,
             w_hh_t: None,
+            pack: None,
         }
     }
 
@@ -194,8 +203,13 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     pub fn gates(&self, x: &[f32; NI], h: &[f32; NH], gates: &mut Gates<NH>) {
         let z = gates.as_flattened_mut();
         add_to(z, self.b_ih.as_flattened(), self.b_hh.as_flattened());
-        gemv_acc(z, self.w_ih.as_flattened().as_flattened(), x);
-        gemv_acc(z, self.w_hh.as_flattened().as_flattened(), h);
+        match self.packed() {
+            Some(p) => (p.one)(&mut [z], p.rows, &[x], &[h]),
+            None => {
+                gemv_acc(z, self.w_ih.as_flattened().as_flattened(), x);
+                gemv_acc(z, self.w_hh.as_flattened().as_flattened(), h);
+            }
+        }
         activate(gates);
     }
 
@@ -216,6 +230,27 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
             );
         }
         let mut z = gates.each_mut().map(|g| g.as_flattened_mut());
+        if let Some(p) = self.packed() {
+            let group = (
+                z.first_chunk_mut::<LOCK_STEP>(),
+                x.first_chunk::<LOCK_STEP>(),
+                h.first_chunk::<LOCK_STEP>(),
+            );
+            match group {
+                (Some(zs), Some(xs), Some(hs)) if B == LOCK_STEP => {
+                    (p.many)(zs, p.rows, xs, hs);
+                }
+                _ => {
+                    for ((zb, xb), hb) in z.iter_mut().zip(x).zip(h) {
+                        (p.one)(&mut [&mut **zb], p.rows, &[*xb], &[*hb]);
+                    }
+                }
+            }
+            for g in gates.iter_mut() {
+                activate(g);
+            }
+            return;
+        }
         gemv_acc_many(
             &mut z,
             self.w_ih.as_flattened().as_flattened(),

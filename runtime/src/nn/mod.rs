@@ -20,8 +20,8 @@ mod params;
 
 pub use dense::{ConcatDense, ConcatDenseParams, Dense, DenseParams};
 pub use lstm::{
-    GATE_F, GATE_G, GATE_I, GATE_O, Gates, Lstm, LstmParams, LstmState, RecurrentTranspose,
-    TransposeError,
+    GATE_F, GATE_G, GATE_I, GATE_O, Gates, Lstm, LstmPack, LstmParams, LstmState, PackError,
+    PackRow, RecurrentTranspose, TransposeError, pack_rows,
 };
 pub use params::ParamSet;
 pub(crate) use params::impl_param_set_composite;
