@@ -13,7 +13,9 @@ use crate::encoder::{
     Cnn, CnnParams, CnnScratch, InitState, InitStateParams, InitStateTape, MlpEncoder,
     MlpEncoderParams, MlpEncoderTape,
 };
-use crate::nn::{DenseParams, LstmParams, LstmState, ParamSet, impl_param_set_composite};
+use crate::nn::{
+    DenseParams, LstmPack, LstmParams, LstmState, PackError, ParamSet, impl_param_set_composite,
+};
 use crate::optim::OptimError;
 use crate::policy::{Policy, PolicyError, Standardise};
 use crate::stl::{Formula, FormulaError, SignalError, SignalSet, SignalTemplate};
@@ -227,6 +229,13 @@ impl<
             strategy,
             adapt: self.config.adapt,
         }
+    }
+
+    /// The model reading its LSTM's forward products from `rows`, the cell's packed copy
+    /// ([`crate::nn::Lstm::with_pack`]; the same bits, faster on a host).
+    pub fn with_lstm_pack(mut self, rows: &'a LstmPack) -> Result<Self, PackError> {
+        self.policy.lstm = self.policy.lstm.with_pack(rows)?;
+        Ok(self)
     }
 
     /// `(h0, c0)` for encoder input `input` and initial state `x0`.

@@ -3,7 +3,7 @@
 
 use super::{LatencyError, Percentiles};
 use crate::task::Task;
-use crate::tfw::HOST_TAPES;
+use crate::tfw::{HOST_TAPES, lstm_pack, packed};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -373,6 +373,8 @@ fn mlp<const NH: usize, const NE: usize>(
     report: &mut HostReport,
 ) -> Result<(), LatencyError> {
     let model = decode_as::<MlpEncoder<'_, 1, NE>, NH, NE>(blob, &opts.weights)?;
+    let pack = lstm_pack(&model);
+    let model = packed(&model, &pack);
     let input = |ep: &Episode| Box::new([ep.x_cov]);
     let scratch = || Box::new(MlpEncoderTape::<NE>::zeros());
     measure(&model, &input, &scratch, opts, report)
@@ -384,6 +386,8 @@ fn cnn<const NH: usize>(
     report: &mut HostReport,
 ) -> Result<(), LatencyError> {
     let model = decode_as::<PaperCnn<'_>, NH, 64>(blob, &opts.weights)?;
+    let pack = lstm_pack(&model);
+    let model = packed(&model, &pack);
     report.notes.push(
         "CNN encoder: every episode resets with a blank (all-free) 4x480x480 image; the \
          encoder runs in reset, outside the timed step"

@@ -5,6 +5,7 @@
 use super::footprint::Footprint;
 use super::host::read_blob;
 use super::{LatencyError, Percentiles, sections};
+use crate::tfw::{lstm_pack, packed};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -287,21 +288,18 @@ fn host_results<const NH: usize, const NE: usize>(
 ) -> Result<(Vec<Option<(u64, u32)>>, f32), LatencyError> {
     let d = decode::<MlpEncoder<'_, NP, NE>, NH, NE, CAP, NS, NT>(blob.bytes())
         .map_err(|e| LatencyError::Weights(format!("blob: {e}")))?;
+    // The host's packed LSTM copy, so host = target also checks its bits against the
+    // firmware's plain products.
+    let pack = lstm_pack(&d.model);
+    let model = packed(&d.model, &pack);
     let mut st = Box::new(FwState::<NH>::new());
     let mut scratch = MlpEncoderTape::<NE>::zeros();
     let out = episodes
         .iter()
         .map(|ep| {
-            run_episode(
-                &d.model,
-                ep,
-                &[ep.x_cov],
-                &mut scratch,
-                &mut st,
-                &mut NoProbe,
-            )
-            .ok()
-            .map(|r| (r.hash, r.rho.to_bits()))
+            run_episode(&model, ep, &[ep.x_cov], &mut scratch, &mut st, &mut NoProbe)
+                .ok()
+                .map(|r| (r.hash, r.rho.to_bits()))
         })
         .collect();
     Ok((out, d.model.config.dynamics.dt))

@@ -5,7 +5,7 @@ use crate::task::planes;
 use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostState, TfwFile, WeightsError};
+use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostState, TfwFile, WeightsError, lstm_pack, packed};
 use tfstl::controller::Strategy;
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::{CnnScratch, MlpEncoder, MlpEncoderTape};
@@ -66,7 +66,8 @@ impl ModelVisitor for V<'_> {
             .try_into()
             .map_err(|_| "parameter count".to_string())?;
         let mut scratch = MlpEncoderTape::zeros();
-        episode(&d.model, &p, &mut scratch, self.e)
+        let pack = lstm_pack(&d.model);
+        episode(&packed(&d.model, &pack), &p, &mut scratch, self.e)
     }
 
     fn cnn<
@@ -86,7 +87,8 @@ impl ModelVisitor for V<'_> {
         };
         let img = planes::<_, CNN_C, S>(px, |p| p).ok_or_else(|| "image size".to_string())?;
         let mut scratch: Box<CnnScratch<CNN_C1, S1, SP>> = Box::new(CnnScratch::zeros());
-        episode(&d.model, &*img, &mut *scratch, self.e)
+        let pack = lstm_pack(&d.model);
+        episode(&packed(&d.model, &pack), &*img, &mut *scratch, self.e)
     }
 }
 

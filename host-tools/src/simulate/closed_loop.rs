@@ -7,7 +7,7 @@ use crate::task::{Task, planes};
 use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostState, TfwFile};
+use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostState, TfwFile, lstm_pack, packed};
 use cpu_time::ThreadTime;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -117,7 +117,8 @@ impl ModelVisitor for V<'_> {
             Ok(Box::new(a))
         };
         let scratch = || Box::new(MlpEncoderTape::<NE>::zeros());
-        run_model(&d.model, &input, &scratch, self.ctx)
+        let pack = lstm_pack(&d.model);
+        run_model(&packed(&d.model, &pack), &input, &scratch, self.ctx)
     }
 
     fn cnn<
@@ -144,7 +145,8 @@ impl ModelVisitor for V<'_> {
             planes::<_, CNN_C, S>(&img.data, f32::from).ok_or_else(|| "image planes".to_string())
         };
         let scratch = || Box::new(CnnScratch::<CNN_C1, S1, SP>::zeros());
-        run_model(&d.model, &input, &scratch, self.ctx)
+        let pack = lstm_pack(&d.model);
+        run_model(&packed(&d.model, &pack), &input, &scratch, self.ctx)
     }
 }
 

@@ -5,6 +5,9 @@
 //! outputs without changing any lane's order of operations), and reductions use [`LANES`]
 //! explicit partial sums combined in a fixed tree. No fused multiply-add is ever used.
 
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+mod avx;
+
 /// Number of partial sums in [`dot`].
 pub const LANES: usize = 8;
 
@@ -427,9 +430,12 @@ fn t_finish(s: &[f32; LANES], wt: &[f32], dyr: &[f32], (o0, ni, i): (usize, usiz
 
 /// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
 /// each a [`dot`] bit for bit, each weight loaded once for all `B` (a backward pass over `B`
-/// rollouts in lock step). Two rows per pass: with four adjoints and AVX-512 four rows fell
-/// off a code-generation cliff (the partial sums went to the stack: 6.8 against 0.82 ms for
-/// a gradient at NH = 128, M = 4).
+/// rollouts in lock step). With AVX-512 two rows per pass, every adjoint's partial sums in
+/// registers (four rows fell off a code-generation cliff: the partial sums went to the stack,
+/// 6.8 against 0.82 ms for a gradient at NH = 128, M = 4); with AVX six rows by two adjoints
+/// in registers written out (`avx`; Zen 3, a gradient at NH = 128, M = 4 with a tape per
+/// sample 1.33 against 1.51 ms with [`gemv_t_many_rows`], the worst-case TF*-3 step 4.69
+/// against 5.14 ms); elsewhere [`gemv_t_many_rows`].
 #[inline]
 pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
     let n = dy.first().map_or(0, |d| d.len());
@@ -439,6 +445,10 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
             gemv_t(d, w, y);
         }
         return;
+    }
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    if !AVX512 {
+        return avx::gemv_t_many(dx, w, dy);
     }
     if !AVX512 {
         return gemv_t_many_rows::<B, T_ROWS>(dx, w, dy);
@@ -488,10 +498,11 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
 
 /// [`gemv_t_many`] `R` rows at a time, each group taken by every adjoint in turn
 /// ([`dot_rows`], as [`gemv_t_rows`]): the group's rows come from L2 for the first adjoint and
-/// from L1 for the others, and each adjoint's loop is [`gemv_t_rows`]' vectorised one (four
-/// adjoints' partial sums in registers at once vectorised badly with AVX2: 2-float halves,
-/// and a gradient at NH = 128, M = 4 with a tape per sample took 3.3 ms against 2.0 ms one
-/// sample at a time). Every `dx[b][i]` is a [`dot`], bit for bit.
+/// from L1 for the others, and each adjoint's loop is [`gemv_t_rows`]' vectorised one. (Four
+/// adjoints' partial sums in registers from plain arrays vectorised badly with AVX2, in
+/// 2-float halves: a gradient at NH = 128, M = 4 with a tape per sample took 3.3 ms, against
+/// 2.0 ms one sample at a time and 1.95 ms this way.) Every `dx[b][i]` is a [`dot`], bit for
+/// bit.
 #[doc(hidden)]
 #[inline]
 pub fn gemv_t_many_rows<const B: usize, const R: usize>(
