@@ -619,7 +619,7 @@ proptest! {
         (w, x, y) in (0usize..70, 1usize..140).prop_flat_map(|(ni, no)| (
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(prop::collection::vec(-10.0f32..10.0, ni), 3),
-            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
+            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 5),
         ))
     ) {
         let mut got = y.clone();
@@ -688,15 +688,15 @@ proptest! {
         }
     }
 
-    /// `gemv_t_many` and its row-group form (groups of 1, 4 and 8 rows) give each of three
-    /// adjoints the bits of a `dot` per row (input counts around the groups, lengths around
-    /// the lanes).
+    /// `gemv_t_many` (three, four and five adjoints) and its row-group form (groups of 1, 4
+    /// and 8 rows) give each adjoint the bits of a `dot` per row (input counts around the
+    /// groups, lengths around the lanes).
     #[test]
     fn gemv_t_many_is_a_dot_per_row_and_adjoint(
         (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
             Just(ni), Just(no),
             prop::collection::vec(-10.0f32..10.0, ni * no),
-            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
+            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 5),
         ))
     ) {
         type Many = fn(&mut [&mut [f32]; 3], &[f32], &[&[f32]; 3]);
@@ -714,6 +714,22 @@ proptest! {
                 for i in 0..ni {
                     let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
                     prop_assert_eq!(g[i].to_bits(), want.to_bits(), "{}: adjoint {}, row {}", name, b, i);
+                }
+            }
+        }
+        // Four and five adjoints: a whole group of the AVX kernel, and one left over.
+        let mut got = vec![vec![f32::NAN; ni]; 5];
+        let [g0, g1, g2, g3, g4] = &mut got[..] else { unreachable!() };
+        gemv_t_many(&mut [&mut g0[..], &mut g1[..], &mut g2[..], &mut g3[..], &mut g4[..]], &w, &[&dy[0], &dy[1], &dy[2], &dy[3], &dy[4]]);
+        let mut four = vec![vec![f32::NAN; ni]; 4];
+        let [f0, f1, f2, f3] = &mut four[..] else { unreachable!() };
+        gemv_t_many(&mut [&mut f0[..], &mut f1[..], &mut f2[..], &mut f3[..]], &w, &[&dy[1], &dy[2], &dy[3], &dy[4]]);
+        for i in 0..ni {
+            for b in 0..5 {
+                let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
+                prop_assert_eq!(got[b][i].to_bits(), want.to_bits(), "five: adjoint {}, row {}", b, i);
+                if b > 0 {
+                    prop_assert_eq!(four[b - 1][i].to_bits(), want.to_bits(), "four: adjoint {}, row {}", b, i);
                 }
             }
         }

@@ -432,10 +432,9 @@ fn t_finish(s: &[f32; LANES], wt: &[f32], dyr: &[f32], (o0, ni, i): (usize, usiz
 /// each a [`dot`] bit for bit, each weight loaded once for all `B` (a backward pass over `B`
 /// rollouts in lock step). With AVX-512 two rows per pass, every adjoint's partial sums in
 /// registers (four rows fell off a code-generation cliff: the partial sums went to the stack,
-/// 6.8 against 0.82 ms for a gradient at NH = 128, M = 4); with AVX six rows by two adjoints
-/// in registers written out (`avx`; Zen 3, a gradient at NH = 128, M = 4 with a tape per
-/// sample 1.33 against 1.51 ms with [`gemv_t_many_rows`], the worst-case TF*-3 step 4.69
-/// against 5.14 ms); elsewhere [`gemv_t_many_rows`].
+/// 6.8 against 0.82 ms for a gradient at NH = 128, M = 4); with AVX two rows by four
+/// adjoints in registers written out (`avx`, up to 512 outputs); elsewhere
+/// [`gemv_t_many_rows`].
 #[inline]
 pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
     let n = dy.first().map_or(0, |d| d.len());
@@ -447,8 +446,8 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
         return;
     }
     #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-    if !AVX512 {
-        return avx::gemv_t_many(dx, w, dy);
+    if !AVX512 && avx::gemv_t_many(dx, w, dy) {
+        return;
     }
     if !AVX512 {
         return gemv_t_many_rows::<B, T_ROWS>(dx, w, dy);

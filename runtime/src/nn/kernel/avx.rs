@@ -1,96 +1,111 @@
 //! [`super::gemv_t_many`]'s products with AVX registers written out (x86-64 builds with AVX).
 //!
-//! Each `__m256` holds one row's (or one adjoint's) eight [`LANES`] partial sums, so every
-//! lane is [`super::dot`]'s: `s[l] += x[l] · y[l]` over the chunks in order, a multiply then
-//! an add, never fused. Written with `safe_arch`'s safe wrappers: from plain arrays, LLVM
-//! spread the partial sums of several rows and adjoints over 2-float halves of registers.
+//! Each `m256` holds one row's partial sums against one adjoint, the eight [`LANES`] of
+//! [`super::dot`]: `s[l] += x[l] · y[l]` over the chunks in order, a multiply then an add,
+//! never fused, so every result is [`super::dot`]'s bit for bit. Written with `safe_arch`'s
+//! safe wrappers: from plain arrays, LLVM spread the partial sums of several rows and
+//! adjoints over 2-float halves of registers.
 
 use super::{LANES, cut_chunks, dot, finish};
 use safe_arch::{add_m256, m256, mul_m256, zeroed_m256};
 
-/// Rows per pass.
-const ROWS: usize = 6;
+/// Adjoints per pass: two rows against four adjoints keep 8 partial-sum registers, 4 adjoint
+/// and 1 row register live (of 16). On Zen 3 an NH = 128 recurrent product (128 × 512) for
+/// four adjoints took 2.0 µs per adjoint, against 2.4 µs with six rows by two adjoints
+/// (12 + 2 + 1 registers) and 2.9 µs with three rows by four (17: spills).
+const GROUP: usize = 4;
 
-/// [`super::gemv_t_many`] for `B` adjoints of equal length `n` (a multiple of nothing in
-/// particular; the tails go through [`finish`]) and `dx` of equal length: six rows at a
-/// time, taken by two adjoints at once (twelve partial-sum registers, six row loads and two
-/// adjoint loads per eight-float chunk), every pair of adjoints in turn while the rows are in
-/// L1. A last odd adjoint and the rows after the last six go through [`dot`]. The bits are
-/// [`dot`]'s.
+/// Chunks of an adjoint interleaved on the stack: 512 outputs (NH = 128's four gates).
+const MAX_CHUNKS: usize = 64;
+
+/// [`super::gemv_t_many`] for `B` adjoints as long as each row of `w` (`n`) and `dx` of
+/// equal length: the adjoints in groups of [`GROUP`], each group's chunks interleaved on the
+/// stack, then two rows at a time against the whole group; adjoints left over one at a time,
+/// the last odd row through [`dot`]. Returns `false`, doing nothing, where `n` is above 512.
 #[inline]
-pub(super) fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
+pub(super) fn gemv_t_many<const B: usize>(
+    dx: &mut [&mut [f32]; B],
+    w: &[f32],
+    dy: &[&[f32]; B],
+) -> bool {
     let n = dy.first().map_or(0, |d| d.len());
-    let ni = dx.first().map_or(0, |d| d.len());
     let nc = n / LANES;
-    let Some(ys) = cut_chunks(dy, nc) else {
-        return;
+    let Some(ys) = cut_chunks(dy, nc).filter(|_| nc <= MAX_CHUNKS) else {
+        return false;
     };
+    let mut b = 0;
+    while b + GROUP <= B {
+        let mut inter = [[[0.0f32; LANES]; GROUP]; MAX_CHUNKS];
+        for (k, ik) in inter.iter_mut().enumerate().take(nc) {
+            for (g, v) in ik.iter_mut().enumerate() {
+                if let Some(c) = ys.get(b + g).and_then(|y| y.get(k)) {
+                    *v = *c;
+                }
+            }
+        }
+        let group: [usize; GROUP] = core::array::from_fn(|g| b + g);
+        pairs(dx, w, dy, &inter[..nc], group, n);
+        b += GROUP;
+    }
+    while b < B {
+        let mut inter = [[[0.0f32; LANES]; 1]; MAX_CHUNKS];
+        for (ik, c) in inter.iter_mut().zip(ys[b]) {
+            ik[0] = *c;
+        }
+        pairs(dx, w, dy, &inter[..nc], [b], n);
+        b += 1;
+    }
+    true
+}
+
+/// Rows of `w` two at a time against the adjoints `group` of `dy`, whose full chunks are
+/// `inter` (`inter[k][g]`); writes their `dx`.
+#[inline(always)]
+fn pairs<const B: usize, const G: usize>(
+    dx: &mut [&mut [f32]; B],
+    w: &[f32],
+    dy: &[&[f32]; B],
+    inter: &[[[f32; LANES]; G]],
+    group: [usize; G],
+    n: usize,
+) {
+    let nc = inter.len();
+    let ni = dx.first().map_or(0, |d| d.len());
+    let tails = group.map(|b| dy.get(b).map_or(&[][..], |y| y.as_chunks::<LANES>().1));
     let mut rows = w.chunks_exact(n);
     let mut i = 0;
-    while i + ROWS <= ni {
-        let group: [Option<&[f32]>; ROWS] = core::array::from_fn(|_| rows.next());
-        if group.iter().any(Option::is_none) {
-            return;
-        }
-        let group = group.map(|r| r.unwrap_or(&[]));
-        let Some(xs) = cut_chunks(&group, nc) else {
+    while i + 2 <= ni {
+        let (Some(r0), Some(r1)) = (rows.next(), rows.next()) else {
             return;
         };
-        let mut b = 0;
-        while b + 2 <= B {
-            let s = rows_by_two(&xs, ys[b], ys[b + 1]);
-            for (r, row) in group.iter().enumerate() {
-                let tail = row.as_chunks::<LANES>().1;
-                for (j, sj) in [(b, &s[r][0]), (b + 1, &s[r][1])] {
-                    if let Some(v) = dx[j].get_mut(i + r) {
-                        *v = finish(sj, tail, dy[j].as_chunks::<LANES>().1);
-                    }
-                }
-            }
-            b += 2;
-        }
-        if b < B {
-            for (r, row) in group.iter().enumerate() {
-                if let Some(v) = dx[b].get_mut(i + r) {
-                    *v = dot(row, dy[b]);
-                }
+        let Some([x0, x1]) = cut_chunks(&[r0, r1], nc) else {
+            return;
+        };
+        let z = zeroed_m256();
+        let (mut s0, mut s1) = ([z; G], [z; G]);
+        for ((a, c), y) in x0.iter().zip(x1).zip(inter) {
+            let (a, c) = (m256::from_array(*a), m256::from_array(*c));
+            for g in 0..G {
+                let yv = m256::from_array(y[g]);
+                s0[g] = add_m256(s0[g], mul_m256(a, yv));
+                s1[g] = add_m256(s1[g], mul_m256(c, yv));
             }
         }
-        i += ROWS;
+        for (r, (s, row)) in [(s0, r0), (s1, r1)].into_iter().enumerate() {
+            let tail = row.as_chunks::<LANES>().1;
+            for ((&b, sg), yt) in group.iter().zip(s).zip(tails) {
+                if let Some(v) = dx.get_mut(b).and_then(|d| d.get_mut(i + r)) {
+                    *v = finish(&sg.to_array(), tail, yt);
+                }
+            }
+        }
+        i += 2;
     }
     for (r, row) in rows.enumerate() {
-        for (d, y) in dx.iter_mut().zip(dy) {
-            if let Some(v) = d.get_mut(i + r) {
+        for &b in &group {
+            if let (Some(v), Some(y)) = (dx.get_mut(b).and_then(|d| d.get_mut(i + r)), dy.get(b)) {
                 *v = dot(row, y);
             }
         }
     }
-}
-
-/// The partial sums of rows `xs` (each `nc` chunks) against two adjoints `p`, `q` (as long):
-/// `[row][adjoint]`.
-#[inline(always)]
-fn rows_by_two(
-    xs: &[&[[f32; LANES]]; ROWS],
-    p: &[[f32; LANES]],
-    q: &[[f32; LANES]],
-) -> [[[f32; LANES]; 2]; ROWS] {
-    let nc = p.len().min(q.len());
-    let xs = xs.map(|x| x.get(..nc).unwrap_or(&[]));
-    let z = zeroed_m256();
-    let mut acc = [[z; 2]; ROWS];
-    if xs.iter().all(|x| x.len() == nc) {
-        for (k, (pk, qk)) in p.iter().zip(q).enumerate() {
-            let (pv, qv) = (m256::from_array(*pk), m256::from_array(*qk));
-            for (a, x) in acc.iter_mut().zip(&xs) {
-                let Some(xk) = x.get(k) else {
-                    continue;
-                };
-                let xv = m256::from_array(*xk);
-                a[0] = add_m256(a[0], mul_m256(xv, pv));
-                a[1] = add_m256(a[1], mul_m256(xv, qv));
-            }
-        }
-    }
-    acc.map(|a| a.map(m256::to_array))
 }
