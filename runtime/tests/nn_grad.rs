@@ -619,7 +619,7 @@ proptest! {
         (w, x, y) in (0usize..70, 1usize..140).prop_flat_map(|(ni, no)| (
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(prop::collection::vec(-10.0f32..10.0, ni), 3),
-            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 5),
+            prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 3),
         ))
     ) {
         let mut got = y.clone();
