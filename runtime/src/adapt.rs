@@ -346,7 +346,7 @@ impl<
 
     /// E\[ρ\] with head `head`. Sample `i` is rolled out on tape `i % MT`, so the last
     /// `min(M, MT)` rollouts stay on the tapes for [`adapt`]'s gradient; with `MT ≥`
-    /// [`LOCK_STEP`] (four with AVX-512, else two), that many samples at a time in lock step
+    /// [`LOCK_STEP`] (four with AVX-512 or AVX2, else two), that many samples at a time in lock step
     /// ([`Rollout::forward_many`], the same bits).
     pub fn value<
         const N: usize,

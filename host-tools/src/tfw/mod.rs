@@ -62,7 +62,7 @@ pub fn lstm_pack<
 }
 
 /// `model` reading its LSTM from `pack` ([`lstm_pack`]) if there is one: the same bits, the
-/// host's forward products faster (rollout + ρ at NH = 128 on Zen 3: M = 1 300 → 212 µs).
+/// host's forward products faster (rollout + ρ at NH = 128 on Zen 3: M = 1 283 → 213 µs).
 pub fn packed<
     'a,
     E: EnvEncoder<NE>,

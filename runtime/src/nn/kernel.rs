@@ -65,9 +65,9 @@ const T_ROWS: usize = if AVX2 { 8 } else { 4 };
 /// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
 /// for each, and a gradient back-propagates in lock step when it has a gate tape for each too
 /// ([`gemv_t_many`]'s `B`): four with AVX-512 (0.49 against 0.55 ms for two at M = 4; eight
-/// in four-sample groups over L1-resident rows gained nothing) and with AVX2 (Zen 3:
-/// rollout + ρ at NH = 128, M = 16 2.98 against 3.76 ms for two, the worst-case TF*-3 step
-/// at M = 4 with a tape per sample 5.66 against 6.44 ms), else two (four tapes crowded the weights out
+/// in four-sample groups over L1-resident rows gained nothing) and with AVX2 (Zen 3, before
+/// the packed copy: rollout + ρ at NH = 128, M = 16 2.98 against 3.76 ms for two, the
+/// worst-case TF*-3 step at M = 4 with a tape per sample 5.66 against 6.44 ms), else two (four tapes crowded the weights out
 /// of a 512 KiB L2 on Zen 1).
 pub const LOCK_STEP: usize = if AVX512 || AVX2 { 4 } else { 2 };
 
@@ -208,9 +208,11 @@ pub const PACK: usize = 32;
 /// `p` holds the weights in blocks of [`PACK`] outputs: block `q`'s `NI + NH` rows are
 /// consecutive, row `r` the weights from input `r` (the `x` then the `h` ones) to outputs
 /// `q·PACK ..`. Each block streams from memory in order, where [`gemv_acc`] reads a few
-/// floats from rows 2 KiB apart. On Zen 3 (AVX2) the NH = 128 products for four samples took
-/// 7.0 µs against 9.4 µs with [`gemv_acc_many`], one sample's 2.6 µs against 4.7 µs. A block
-/// is taken 32 outputs at a time for up to three samples, 16 for four or more.
+/// floats from rows 2 KiB apart. On Zen 3 (AVX2) a 512 × 128 product for four samples took
+/// 7.0 µs against 9.4 µs with [`gemv_acc_many`] (a scratch benchmark), rollout + ρ at
+/// NH = 128, M = 1 212.7 against 282.8 µs. A block is taken 32 outputs at a time for up to
+/// three samples (four registers each), 16 for four or more (blocks of 16 were 8 % faster
+/// for four samples but 33 % slower for one).
 #[inline]
 pub fn gemv_acc_packed<const B: usize, const NI: usize, const NH: usize>(
     ys: &mut [&mut [f32]; B],

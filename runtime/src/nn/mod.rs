@@ -9,6 +9,11 @@
 //! transposed), so every forward kernel is `y = b; for i { y += w[i] · x[i] }` with the outputs
 //! as vector lanes. LSTM gate blocks are `[[f32; NH]; 4]` in PyTorch's gate order i, f, g, o.
 //!
+//! Two optional copies of the LSTM weights trade memory for speed, each checked bit for bit
+//! against the cell when attached and changing no result: [`LstmPack`] ([`Lstm::with_pack`],
+//! the forward products in blocks streamed in order; for hosts) and [`RecurrentTranspose`]
+//! ([`Lstm::with_recurrent_transpose`], the backward pass's recurrent product; for the M4F).
+//!
 //! VJPs take what the forward needs plus the output adjoint, **overwrite** the input adjoints
 //! and **accumulate** (`+=`) parameter gradients into an optional gradient struct.
 
