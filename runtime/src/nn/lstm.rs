@@ -198,7 +198,8 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     /// The post-activation gates for input `x` and hidden state `h` (overwrites `gates`).
     ///
     /// Accumulation order of each pre-activation: `(b_ih + b_hh)`, then `x` in index order,
-    /// then `h` in index order.
+    /// then `h` in index order, whether the products read the weights or an attached packed
+    /// copy ([`Lstm::with_pack`]).
     #[inline]
     pub fn gates(&self, x: &[f32; NI], h: &[f32; NH], gates: &mut Gates<NH>) {
         let z = gates.as_flattened_mut();
@@ -214,7 +215,9 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
     }
 
     /// [`Lstm::gates`] for `B` inputs and hidden states in one pass over the weights (the
-    /// same bits for each as `B` calls of [`Lstm::gates`]).
+    /// same bits for each as `B` calls of [`Lstm::gates`]). With a packed copy attached
+    /// ([`Lstm::with_pack`]) the pass reads the copy when `B` is
+    /// [`super::kernel::LOCK_STEP`], else the copy once per sample.
     #[inline]
     pub fn gates_many<const B: usize>(
         &self,
