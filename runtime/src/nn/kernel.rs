@@ -284,8 +284,8 @@ pub fn gemv_t(dx: &mut [f32], w: &[f32], dy: &[f32]) {
         gemv_t_pairs(dx, w, dy);
     } else if !dy.is_empty() && dy.len() < LANES {
         // Shorter than one chunk (a head's two controls): each sum is [`dot`]'s tail alone.
-        // On Zen 3, rollout + backward at NH = 128, M = 16 with a tape per sample: 5.18 → 4.71
-        // ms (through [`gemv_t_rows`] every row paid for its empty chunk loop).
+        // On Zen 3, rollout + backward at NH = 128, M = 16 with a tape per sample: 4.71 ms,
+        // against 5.18 ms through [`gemv_t_rows`].
         for (d, row) in dx.iter_mut().zip(w.chunks_exact(dy.len())) {
             *d = finish(&[0.0; LANES], row, dy);
         }

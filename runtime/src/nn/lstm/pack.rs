@@ -82,12 +82,20 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
         (0..4 * NH / PACK).flat_map(|q| (0..NI + NH).map(move |r| (q * (NI + NH) + r, r, q * PACK)))
     }
 
+    /// [`PackError::Shape`] unless `4·NH` is whole blocks of [`PACK`] and `len` is
+    /// [`pack_rows`]`(NI, NH)`.
+    fn check_len(len: usize) -> Result<(), PackError> {
+        if (4 * NH).is_multiple_of(PACK) && len == pack_rows(NI, NH) {
+            Ok(())
+        } else {
+            Err(PackError::Shape)
+        }
+    }
+
     /// Writes this cell's packed copy ([`LstmPack`]) into `out`, which must be
     /// [`pack_rows`]`(NI, NH)` rows long.
     pub fn pack_into(&self, out: &mut LstmPack) -> Result<(), PackError> {
-        if !(4 * NH).is_multiple_of(PACK) || out.len() != pack_rows(NI, NH) {
-            return Err(PackError::Shape);
-        }
+        Self::check_len(out.len())?;
         for (at, row, c0) in Self::pack_order() {
             if let Some(o) = out.get_mut(at) {
                 *o = core::array::from_fn(|l| self.weight(row, c0 + l));
@@ -102,9 +110,7 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
     /// `w_ih` and `w_hh`: if either field is later pointed at other weights, the products go
     /// back to reading the fields.
     pub fn with_pack(self, rows: &'a LstmPack) -> Result<Self, PackError> {
-        if !(4 * NH).is_multiple_of(PACK) || rows.len() != pack_rows(NI, NH) {
-            return Err(PackError::Shape);
-        }
+        Self::check_len(rows.len())?;
         for (at, row, c0) in Self::pack_order() {
             let Some(r) = rows.get(at) else {
                 return Err(PackError::Shape);
