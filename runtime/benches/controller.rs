@@ -26,7 +26,6 @@ use std::time::{Duration, Instant};
 use tfstl::adapt::{AdaptBuffers, AdaptConfig, Estimate};
 use tfstl::controller::{Controller, ControllerState, Strategy};
 use tfstl::dynamics::{Bicycle, Dynamics};
-use tfstl::nn::kernel::PACK;
 use tfstl::nn::{DenseParams, LstmParams, LstmState, PackRow, ParamSet, pack_rows};
 use tfstl::policy::{Policy, Standardise};
 use tfstl::rollout::{GateTape, Rollout, Start};
@@ -137,7 +136,7 @@ impl<const NH: usize> Setup<NH> {
         let mut gates = [[0.0; NH]; 4];
         let xin = standardise().apply(&X0);
         lstm.view().step_in_place(&xin, &mut cached, &mut gates);
-        let mut pack = vec![[0.0; PACK]; pack_rows(NX, NH)];
+        let mut pack = vec![PackRow::ZERO; pack_rows(NX, NH)];
         lstm.view().pack_into(&mut pack).expect("the LSTM packs");
         Setup {
             lstm,

@@ -26,6 +26,7 @@
 //! controls and disturbances with the forward pass's code.
 
 use crate::dynamics::Dynamics;
+use crate::nn::kernel::Lines;
 use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState};
 use crate::policy::{HeadOut, Policy};
 use core::fmt;
@@ -195,6 +196,9 @@ impl<
 /// (every state and no gates: all 54, in 56 KB). A step whose gates are not there is
 /// recomputed; every choice gives the same bits.
 #[derive(Clone, Debug)]
+// On a host, cache-line aligned (each step's gates are whole lines), so that no vector load or
+// store of them straddles two lines.
+#[cfg_attr(not(target_arch = "arm"), repr(C, align(64)))]
 pub struct GateTape<const NH: usize, const W: usize> {
     gates: [Gates<NH>; W],
     /// `tag[s]`: one more than the step whose gates slot `s` holds (0: none, so that an empty
@@ -414,7 +418,8 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             return Err(RolloutError::TooManySteps);
         }
         let lstm = self.policy.lstm;
-        let mut scratch: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
+        let mut scratch = Lines::<[Gates<NH>; B]>([[[0.0; NH]; 4]; B]);
+        let scratch = &mut scratch.0;
         let (x0, prefix, init) = match start {
             Start::Cached { x, state } => (x, false, *state),
             Start::Initial { x, init } => (x, true, *init),
@@ -604,10 +609,13 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
             g[0] = [0.0; NX];
         }
         let lstm = self.policy.lstm;
-        let mut d = [LstmState::<NH>::zeros(); B];
-        let mut dz: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
+        let mut d = Lines([LstmState::<NH>::zeros(); B]);
+        let d = &mut d.0;
+        let mut dz = Lines::<[Gates<NH>; B]>([[[0.0; NH]; 4]; B]);
+        let dz = &mut dz.0;
         let mut regates: Gates<NH> = [[0.0; NH]; 4];
-        let mut own: [Gates<NH>; B] = [[[0.0; NH]; 4]; B];
+        let mut own = Lines::<[Gates<NH>; B]>([[[0.0; NH]; 4]; B]);
+        let own = &mut own.0;
         for k in (0..steps).rev() {
             let lstm_step = k > 0 || prefix;
             for tape in tapes.iter_mut() {
@@ -673,7 +681,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize>
                     self.policy.input.vjp_acc(&dxin[b], &mut dsrc_total[b]);
                 }
             } else {
-                d = [LstmState::zeros(); B];
+                *d = [LstmState::zeros(); B];
             }
             for b in 0..B {
                 for i in 0..NX {

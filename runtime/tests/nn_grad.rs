@@ -7,12 +7,12 @@ use common::Rng;
 use common::*;
 use proptest::prelude::*;
 use tfstl::nn::kernel::{
-    LANES, LOCK_STEP, PACK, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many,
+    LANES, LOCK_STEP, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many,
     gemv_t_many_rows, gemv_t_pairs, gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
 };
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
-    PackError, ParamSet, RecurrentTranspose, TransposeError, act, pack_rows,
+    PackError, PackRow, ParamSet, RecurrentTranspose, TransposeError, act, pack_rows,
 };
 
 // Tolerance table (absolute, relative) for this file.
@@ -324,7 +324,7 @@ fn packed_gates_same_bits<const NI: usize, const NH: usize>(
     let mut p = Box::new(LstmParams::<NI, NH>::zeros());
     rng.params(&mut *p, 0.6);
     let plain = p.view();
-    let mut rows = vec![[0.0f32; PACK]; pack_rows(NI, NH)];
+    let mut rows = vec![PackRow::ZERO; pack_rows(NI, NH)];
     plain.pack_into(&mut rows).expect("packs");
     let packed = plain.with_pack(&rows).expect("its own copy");
     prop_assert!(packed.has_pack() && !plain.has_pack());
@@ -385,20 +385,20 @@ fn a_wrong_packed_copy_is_refused() {
     let mut rng = Rng(11);
     // LH = 11: 44 pre-activations, not whole blocks.
     let odd = random_lstm(&mut rng);
-    let mut none = vec![[0.0f32; PACK]; pack_rows(LI, LH)];
+    let mut none = vec![PackRow::ZERO; pack_rows(LI, LH)];
     assert_eq!(odd.view().pack_into(&mut none), Err(PackError::Shape));
     assert_eq!(odd.view().with_pack(&none).unwrap_err(), PackError::Shape);
     let mut p = Box::new(LstmParams::<LI, 16>::zeros());
     rng.params(&mut *p, 0.6);
     let l = p.view();
-    let mut rows = vec![[0.0f32; PACK]; pack_rows(LI, 16)];
+    let mut rows = vec![PackRow::ZERO; pack_rows(LI, 16)];
     assert_eq!(rows.len(), (LI + 16) * 2);
     assert_eq!(l.pack_into(&mut rows[1..]), Err(PackError::Shape));
     l.pack_into(&mut rows).expect("packs");
     assert_eq!(l.with_pack(&rows[1..]).unwrap_err(), PackError::Shape);
     // Block 1 (outputs 32..64), row LI + 2 (h input 2), column 5: output 37, gate 2, unit 5.
     let at = LI + 16 + LI + 2;
-    rows[at][5] = f32::from_bits(rows[at][5].to_bits() ^ 1);
+    rows[at].0[5] = f32::from_bits(rows[at].0[5].to_bits() ^ 1);
     let e = l.with_pack(&rows).unwrap_err();
     assert_eq!(
         e,
@@ -414,8 +414,8 @@ fn a_wrong_packed_copy_is_refused() {
             LI + 2
         )
     );
-    assert_eq!(rows[at][5], f32::from_bits(p.w_hh[2][2][5].to_bits() ^ 1));
-    rows[at][5] = p.w_hh[2][2][5];
+    assert_eq!(rows[at].0[5], f32::from_bits(p.w_hh[2][2][5].to_bits() ^ 1));
+    rows[at].0[5] = p.w_hh[2][2][5];
     let mut moved = l.with_pack(&rows).expect("the copy");
     let mut q = Box::new(LstmParams::<LI, 16>::zeros());
     rng.params(&mut *q, 0.6);

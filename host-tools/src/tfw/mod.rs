@@ -11,7 +11,6 @@ pub use shape::{EncoderShape, ModelShape, TensorSpec};
 use std::fmt;
 use std::path::Path;
 use tfstl::model::{EnvEncoder, Model, ModelConfig};
-use tfstl::nn::kernel::PACK;
 use tfstl::nn::{PackRow, pack_rows};
 use tfstl::weights::{Body, HEADER_LEN, Header, Provenance};
 
@@ -57,7 +56,7 @@ pub fn lstm_pack<
 >(
     model: &Model<'_, E, NH, NE, CAP, NS, NT>,
 ) -> Option<Vec<PackRow>> {
-    let mut rows = vec![[0.0; PACK]; pack_rows(crate::task::NX, NH)];
+    let mut rows = vec![PackRow::ZERO; pack_rows(crate::task::NX, NH)];
     model.policy.lstm.pack_into(&mut rows).ok().map(|()| rows)
 }
 

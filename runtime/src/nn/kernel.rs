@@ -201,6 +201,30 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
 /// `nn::LstmPack`).
 pub const PACK: usize = 32;
 
+/// One row of a packed copy (`nn::LstmPack`): the weights from one input to [`PACK`]
+/// consecutive gate pre-activations. Aligned to a 64-byte cache line, so no vector load of a
+/// row straddles two lines (on Zen 3 a product's loads that straddle lines took 20 % longer).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub struct PackRow(pub [f32; PACK]);
+
+impl PackRow {
+    /// A row of zeros (to size a buffer for `Lstm::pack_into`).
+    pub const ZERO: Self = PackRow([0.0; PACK]);
+}
+
+impl Default for PackRow {
+    fn default() -> Self {
+        Self::ZERO
+    }
+}
+
+/// A buffer aligned to a 64-byte cache line on the host, so that no vector load of it
+/// straddles two lines (the M4F has no cache: there it is a plain wrapper).
+#[derive(Clone, Copy, Debug)]
+#[cfg_attr(not(target_arch = "arm"), repr(C, align(64)))]
+pub(crate) struct Lines<T>(pub(crate) T);
+
 /// [`gemv_acc`] of an LSTM's two products at once, from a packed copy `p` of `[w_ih; w_hh]`,
 /// for `B` input and hidden vectors: `ys[b][o] += Σ_i xs[b][i] · w_ih[i·n + o]`, then
 /// `+= Σ_k hs[b][k] · w_hh[k·n + o]`, in index order, bit for bit two [`gemv_acc`] calls.
@@ -216,7 +240,7 @@ pub const PACK: usize = 32;
 #[inline]
 pub fn gemv_acc_packed<const B: usize, const NI: usize, const NH: usize>(
     ys: &mut [&mut [f32]; B],
-    p: &[[f32; PACK]],
+    p: &[PackRow],
     xs: &[&[f32; NI]; B],
     hs: &[&[f32; NH]; B],
 ) {
@@ -232,7 +256,7 @@ pub fn gemv_acc_packed<const B: usize, const NI: usize, const NH: usize>(
 #[inline(always)]
 fn packed_blocks<const B: usize, const NI: usize, const NH: usize, const SUB: usize>(
     ys: &mut [&mut [f32]; B],
-    p: &[[f32; PACK]],
+    p: &[PackRow],
     xs: &[&[f32; NI]; B],
     hs: &[&[f32; NH]; B],
 ) {
@@ -250,7 +274,7 @@ fn packed_blocks<const B: usize, const NI: usize, const NH: usize, const SUB: us
             }
             for (rows, inputs) in [(bx, &xt[..]), (bh, &ht[..])] {
                 for (row, xr) in rows.iter().zip(inputs) {
-                    let Some(r) = row.as_chunks::<SUB>().0.get(s) else {
+                    let Some(r) = row.0.as_chunks::<SUB>().0.get(s) else {
                         continue;
                     };
                     for (a, &xi) in acc.iter_mut().zip(xr) {
@@ -687,7 +711,12 @@ fn lane_sum(s: &[f32; LANES]) -> f32 {
 /// `tb` beyond the last full chunks added in index order.
 #[inline]
 fn finish(s: &[f32; LANES], ta: &[f32], tb: &[f32]) -> f32 {
-    let mut r = lane_sum(s);
+    add_tail(lane_sum(s), ta, tb)
+}
+
+/// `r` plus the products of the tails `ta`, `tb` in index order (the end of [`finish`]).
+#[inline]
+fn add_tail(mut r: f32, ta: &[f32], tb: &[f32]) -> f32 {
     for (&x, &y) in ta.iter().zip(tb) {
         r += x * y;
     }

@@ -6,8 +6,8 @@
 //! safe wrappers: from plain arrays, LLVM spread the partial sums of several rows and
 //! adjoints over 2-float halves of registers.
 
-use super::{LANES, cut_chunks, dot, finish};
-use safe_arch::{add_m256, m256, mul_m256, zeroed_m256};
+use super::{LANES, Lines, add_tail, cut_chunks, dot, finish};
+use safe_arch::{add_m256, m256, mul_m256, permute2z_m256, shuffle_m256, zeroed_m256};
 
 /// Adjoints per pass: two rows against four adjoints keep 8 partial-sum registers, 4 adjoint
 /// and 1 row register live (of 16). On Zen 3 an NH = 128 recurrent product (128 × 512) for
@@ -35,7 +35,8 @@ pub(super) fn gemv_t_many<const B: usize>(
     };
     let mut b = 0;
     while b + GROUP <= B {
-        let mut inter = [[[0.0f32; LANES]; GROUP]; MAX_CHUNKS];
+        let mut inter = Lines([[[0.0f32; LANES]; GROUP]; MAX_CHUNKS]);
+        let inter = &mut inter.0;
         for (k, ik) in inter.iter_mut().enumerate().take(nc) {
             for (g, v) in ik.iter_mut().enumerate() {
                 if let Some(c) = ys.get(b + g).and_then(|y| y.get(k)) {
@@ -48,7 +49,8 @@ pub(super) fn gemv_t_many<const B: usize>(
         b += GROUP;
     }
     while b < B {
-        let mut inter = [[[0.0f32; LANES]; 1]; MAX_CHUNKS];
+        let mut inter = Lines([[[0.0f32; LANES]; 1]; MAX_CHUNKS]);
+        let inter = &mut inter.0;
         for (ik, c) in inter.iter_mut().zip(ys[b]) {
             ik[0] = *c;
         }
@@ -91,11 +93,30 @@ fn pairs<const B: usize, const G: usize>(
                 s1[g] = add_m256(s1[g], mul_m256(c, yv));
             }
         }
-        for (r, (s, row)) in [(s0, r0), (s1, r1)].into_iter().enumerate() {
-            let tail = row.as_chunks::<LANES>().1;
-            for ((&b, sg), yt) in group.iter().zip(s).zip(tails) {
-                if let Some(v) = dx.get_mut(b).and_then(|d| d.get_mut(i + r)) {
-                    *v = finish(&sg.to_array(), tail, yt);
+        if let (Ok(a), Ok(c)) = (
+            <[m256; 4]>::try_from(&s0[..]),
+            <[m256; 4]>::try_from(&s1[..]),
+        ) {
+            // The eight sums at once (vector `4 r + g`: row `r` against adjoint `g`).
+            let v = [a[0], a[1], a[2], a[3], c[0], c[1], c[2], c[3]];
+            for (&j, sum) in SUM_ORDER.iter().zip(lane_sums(v).to_array()) {
+                let (r, g) = (j / 4, j % 4);
+                let tail = if r == 0 { r0 } else { r1 }.as_chunks::<LANES>().1;
+                let out = group
+                    .get(g)
+                    .and_then(|&b| dx.get_mut(b))
+                    .and_then(|d| d.get_mut(i + r));
+                if let (Some(v), Some(yt)) = (out, tails.get(g)) {
+                    *v = add_tail(sum, tail, yt);
+                }
+            }
+        } else {
+            for (r, (s, row)) in [(s0, r0), (s1, r1)].into_iter().enumerate() {
+                let tail = row.as_chunks::<LANES>().1;
+                for ((&b, sg), yt) in group.iter().zip(s).zip(tails) {
+                    if let Some(v) = dx.get_mut(b).and_then(|d| d.get_mut(i + r)) {
+                        *v = finish(&sg.to_array(), tail, yt);
+                    }
                 }
             }
         }
@@ -108,4 +129,31 @@ fn pairs<const B: usize, const G: usize>(
             }
         }
     }
+}
+
+/// Which of [`lane_sums`]' eight vectors each lane of its result sums.
+const SUM_ORDER: [usize; 8] = [0, 2, 4, 6, 1, 3, 5, 7];
+
+/// [`super::lane_sum`] of eight vectors at once: lane `l` of the result is the lane sum of
+/// `v[SUM_ORDER[l]]`, by the same additions of the same operands, so with the same bits:
+/// `t_l = s_l + s_{l+4}` (the two 128-bit halves), `u_0 = t_0 + t_2`, `u_1 = t_1 + t_3`,
+/// then `u_0 + u_1`.
+#[inline(always)]
+fn lane_sums(v: [m256; 8]) -> m256 {
+    // [a's t_0 .. t_3 | b's t_0 .. t_3].
+    let halves = |a, b| add_m256(permute2z_m256::<0x20>(a, b), permute2z_m256::<0x31>(a, b));
+    let (p01, p23) = (halves(v[0], v[1]), halves(v[2], v[3]));
+    let (p45, p67) = (halves(v[4], v[5]), halves(v[6], v[7]));
+    // In each 128-bit half: [a's u_0, u_1, b's u_0, u_1].
+    let pairs = |a, b| {
+        add_m256(
+            shuffle_m256::<0b01_00_01_00>(a, b),
+            shuffle_m256::<0b11_10_11_10>(a, b),
+        )
+    };
+    let (q0, q1) = (pairs(p01, p23), pairs(p45, p67));
+    add_m256(
+        shuffle_m256::<0b10_00_10_00>(q0, q1),
+        shuffle_m256::<0b11_01_11_01>(q0, q1),
+    )
 }

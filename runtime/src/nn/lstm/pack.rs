@@ -1,11 +1,8 @@
 //! A packed copy of an LSTM's weights for the forward products ([`LstmPack`]).
 
 use super::Lstm;
+pub use crate::nn::kernel::PackRow;
 use crate::nn::kernel::{LOCK_STEP, PACK, gemv_acc_packed};
-
-/// One row of a packed copy: the weights from one input to [`PACK`] consecutive gate
-/// pre-activations.
-pub type PackRow = [f32; PACK];
 
 /// A packed copy of an `NI → NH` cell's weights, `[w_ih; w_hh]` in blocks of [`PACK`]
 /// outputs (the layout of [`crate::nn::kernel::gemv_acc_packed`]), [`pack_rows`]`(NI, NH)`
@@ -98,7 +95,7 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
         Self::check_len(out.len())?;
         for (at, row, c0) in Self::pack_order() {
             if let Some(o) = out.get_mut(at) {
-                *o = core::array::from_fn(|l| self.weight(row, c0 + l));
+                *o = PackRow(core::array::from_fn(|l| self.weight(row, c0 + l)));
             }
         }
         Ok(())
@@ -115,7 +112,7 @@ impl<'a, const NI: usize, const NH: usize> Lstm<'a, NI, NH> {
             let Some(r) = rows.get(at) else {
                 return Err(PackError::Shape);
             };
-            for (l, v) in r.iter().enumerate() {
+            for (l, v) in r.0.iter().enumerate() {
                 if v.to_bits() != self.weight(row, c0 + l).to_bits() {
                     return Err(PackError::Mismatch { row, col: c0 + l });
                 }
