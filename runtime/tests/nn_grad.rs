@@ -8,7 +8,8 @@ use common::*;
 use proptest::prelude::*;
 use tfstl::nn::kernel::{
     LANES, LOCK_STEP, dot, gemv_acc, gemv_acc_blocked, gemv_acc_many, gemv_t, gemv_t_many,
-    gemv_t_many_rows, gemv_t_pairs, gemv_t_rows, gemv_t_transposed, gemv_t_transposed_blocked,
+    gemv_t_many_rows, gemv_t_many2, gemv_t_pairs, gemv_t_rows, gemv_t_transposed,
+    gemv_t_transposed_blocked,
 };
 use tfstl::nn::{
     ConcatDenseParams, DenseParams, GATE_F, GATE_G, GATE_I, GATE_O, Gates, LstmParams, LstmState,
@@ -688,9 +689,9 @@ proptest! {
         }
     }
 
-    /// `gemv_t_many` (three, four and five adjoints) and its row-group form (groups of 1, 4
-    /// and 8 rows) give each adjoint the bits of a `dot` per row (input counts around the
-    /// groups, lengths around the lanes).
+    /// `gemv_t_many` (three, four and five adjoints), its row-group form (groups of 1, 4 and
+    /// 8 rows) and `gemv_t_many2` (two matrices, four adjoints) give each adjoint the bits of
+    /// a `dot` per row (input counts around the groups, lengths around the lanes).
     #[test]
     fn gemv_t_many_is_a_dot_per_row_and_adjoint(
         (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
@@ -714,6 +715,25 @@ proptest! {
                 for i in 0..ni {
                     let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
                     prop_assert_eq!(g[i].to_bits(), want.to_bits(), "{}: adjoint {}, row {}", name, b, i);
+                }
+            }
+        }
+        // Two matrices against the same four adjoints (all of `w`, and its first rows).
+        let n2 = ni.min(3);
+        let (mut a, mut c) = (vec![vec![f32::NAN; ni]; 4], vec![vec![f32::NAN; n2]; 4]);
+        let [a0, a1, a2, a3] = &mut a[..] else { unreachable!() };
+        let [c0, c1, c2, c3] = &mut c[..] else { unreachable!() };
+        gemv_t_many2(
+            &mut [&mut a0[..], &mut a1[..], &mut a2[..], &mut a3[..]], &w,
+            &mut [&mut c0[..], &mut c1[..], &mut c2[..], &mut c3[..]], &w[..n2 * no],
+            &[&dy[0], &dy[1], &dy[2], &dy[3]],
+        );
+        for b in 0..4 {
+            for i in 0..ni {
+                let want = if no == 0 { 0.0 } else { dot(&w[i * no..(i + 1) * no], &dy[b]) };
+                prop_assert_eq!(a[b][i].to_bits(), want.to_bits(), "two, first: adjoint {}, row {}", b, i);
+                if i < n2 {
+                    prop_assert_eq!(c[b][i].to_bits(), want.to_bits(), "two, second: adjoint {}, row {}", b, i);
                 }
             }
         }

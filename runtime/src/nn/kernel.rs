@@ -470,18 +470,51 @@ fn t_finish(s: &[f32; LANES], wt: &[f32], dyr: &[f32], (o0, ni, i): (usize, usiz
 /// [`gemv_t_many_rows`].
 #[inline]
 pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
-    let n = dy.first().map_or(0, |d| d.len());
-    let ni = dx.first().map_or(0, |d| d.len());
-    if n == 0 || dy.iter().any(|d| d.len() != n) || dx.iter().any(|d| d.len() != ni) {
+    if !uniform(dx, dy) {
         for (d, y) in dx.iter_mut().zip(dy) {
             gemv_t(d, w, y);
         }
         return;
     }
     #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-    if !AVX512 && avx::gemv_t_many(dx, w, dy) {
+    if !AVX512 && avx::gemv_t_many([(dx, w)], dy) {
         return;
     }
+    gemv_t_many_uniform(dx, w, dy);
+}
+
+/// [`gemv_t_many`] of two matrices against the same adjoints (an LSTM's `w_hh` and `w_ih`):
+/// the bits of two calls; with AVX the adjoints are interleaved once for both (on Zen 3 the
+/// four-row `w_ih` product cost as much again in interleaving as in products).
+#[inline]
+pub fn gemv_t_many2<'a, const B: usize>(
+    dx: &mut [&'a mut [f32]; B],
+    w: &[f32],
+    dx2: &mut [&'a mut [f32]; B],
+    w2: &[f32],
+    dy: &[&[f32]; B],
+) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    if !AVX512 && uniform(dx, dy) && uniform(dx2, dy) && avx::gemv_t_many([(dx, w), (dx2, w2)], dy)
+    {
+        return;
+    }
+    gemv_t_many(dx, w, dy);
+    gemv_t_many(dx2, w2, dy);
+}
+
+/// Whether the adjoints `dy` are non-empty and of one length, and the outputs `dx` of one.
+fn uniform<const B: usize>(dx: &[&mut [f32]; B], dy: &[&[f32]; B]) -> bool {
+    let n = dy.first().map_or(0, |d| d.len());
+    let ni = dx.first().map_or(0, |d| d.len());
+    n != 0 && dy.iter().all(|d| d.len() == n) && dx.iter().all(|d| d.len() == ni)
+}
+
+/// [`gemv_t_many`] once [`uniform`] holds, without the AVX kernel.
+#[inline]
+fn gemv_t_many_uniform<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
+    let n = dy.first().map_or(0, |d| d.len());
+    let ni = dx.first().map_or(0, |d| d.len());
     if !AVX512 {
         return gemv_t_many_rows::<B, T_ROWS>(dx, w, dy);
     }

@@ -18,8 +18,8 @@ pub use pack::{LstmPack, PackError, PackRow, pack_rows};
 use super::ParamSet;
 use super::act::{sigmoid, sigmoid_grad_from_output, tanh, tanh_grad_from_output};
 use super::kernel::{
-    LOCK_STEP, add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many, gemv_t_transposed,
-    ger_acc,
+    LOCK_STEP, add_assign, add_to, gemv_acc, gemv_acc_many, gemv_t, gemv_t_many2,
+    gemv_t_transposed, ger_acc,
 };
 
 /// Post-activation gate values (or, in the VJP, pre-activation adjoints) `[i, f, g, o]`.
@@ -374,9 +374,14 @@ impl<const NI: usize, const NH: usize> Lstm<'_, NI, NH> {
         }
         let dzf: [&[f32]; B] = core::array::from_fn(|b| dz[b].as_flattened());
         let mut dh: [&mut [f32]; B] = d.each_mut().map(|d| &mut d.h[..]);
-        gemv_t_many(&mut dh, self.w_hh.as_flattened().as_flattened(), &dzf);
         let mut dxs: [&mut [f32]; B] = dx.each_mut().map(|x| &mut x[..]);
-        gemv_t_many(&mut dxs, self.w_ih.as_flattened().as_flattened(), &dzf);
+        gemv_t_many2(
+            &mut dh,
+            self.w_hh.as_flattened().as_flattened(),
+            &mut dxs,
+            self.w_ih.as_flattened().as_flattened(),
+            &dzf,
+        );
     }
 }
 

@@ -18,14 +18,14 @@ const GROUP: usize = 4;
 /// Chunks of an adjoint interleaved on the stack: 512 outputs (NH = 128's four gates).
 const MAX_CHUNKS: usize = 64;
 
-/// [`super::gemv_t_many`] for `B` adjoints as long as each row of `w` (`n`) and `dx` of
-/// equal length: the adjoints in groups of [`GROUP`], each group's chunks interleaved on the
-/// stack, then two rows at a time against the whole group; adjoints left over one at a time,
-/// the last odd row through [`dot`]. Returns `false`, doing nothing, where `n` is above 512.
+/// [`super::gemv_t_many`] for `B` adjoints as long as each row of every `w` (`n`), for each
+/// `(dx, w)` of `targets` (the `dx` of one target of equal length): the adjoints in groups of
+/// [`GROUP`], each group's chunks interleaved on the stack once for every target, then two
+/// rows at a time against the whole group; adjoints left over one at a time, the last odd row
+/// through [`dot`]. Returns `false`, doing nothing, where `n` is above 512.
 #[inline]
-pub(super) fn gemv_t_many<const B: usize>(
-    dx: &mut [&mut [f32]; B],
-    w: &[f32],
+pub(super) fn gemv_t_many<const B: usize, const K: usize>(
+    mut targets: [(&mut [&mut [f32]; B], &[f32]); K],
     dy: &[&[f32]; B],
 ) -> bool {
     let n = dy.first().map_or(0, |d| d.len());
@@ -45,7 +45,9 @@ pub(super) fn gemv_t_many<const B: usize>(
             }
         }
         let group: [usize; GROUP] = core::array::from_fn(|g| b + g);
-        pairs(dx, w, dy, &inter[..nc], group, n);
+        for (dx, w) in targets.iter_mut() {
+            pairs(dx, w, dy, &inter[..nc], group, n);
+        }
         b += GROUP;
     }
     while b < B {
@@ -54,7 +56,9 @@ pub(super) fn gemv_t_many<const B: usize>(
         for (ik, c) in inter.iter_mut().zip(ys[b]) {
             ik[0] = *c;
         }
-        pairs(dx, w, dy, &inter[..nc], [b], n);
+        for (dx, w) in targets.iter_mut() {
+            pairs(dx, w, dy, &inter[..nc], [b], n);
+        }
         b += 1;
     }
     true
