@@ -4,7 +4,13 @@
 //! [`super::dot`]: `s[l] += x[l] · y[l]` over the chunks in order, a multiply then an add,
 //! never fused, so every result is [`super::dot`]'s bit for bit. Written with `safe_arch`'s
 //! safe wrappers: from plain arrays, LLVM spread the partial sums of several rows and
-//! adjoints over 2-float halves of registers.
+//! adjoints over 2-float halves of registers. Each pass's eight sums are then combined in
+//! registers ([`lane_sums`]), the same additions as [`super::dot`]'s.
+//!
+//! The loop is bound by its loads (two rows and four adjoints per eight products): in a
+//! scratch loop of its shape on Zen 3, 45.5 G multiply-adds/s with the data 64-byte aligned
+//! against 37.1 G/s where the loads straddle cache lines, so the interleaved adjoints sit in
+//! a [`Lines`] buffer (host weights are aligned too: `LstmParams`).
 
 use super::{LANES, Lines, add_tail, cut_chunks, dot, finish};
 use safe_arch::{add_m256, m256, mul_m256, permute2z_m256, shuffle_m256, zeroed_m256};
