@@ -196,9 +196,6 @@ impl<
 /// (every state and no gates: all 54, in 56 KB). A step whose gates are not there is
 /// recomputed; every choice gives the same bits.
 #[derive(Clone, Debug)]
-// On a host, cache-line aligned (each step's gates are whole lines), so that no vector load or
-// store of them straddles two lines.
-#[cfg_attr(not(target_arch = "arm"), repr(C, align(64)))]
 pub struct GateTape<const NH: usize, const W: usize> {
     gates: [Gates<NH>; W],
     /// `tag[s]`: one more than the step whose gates slot `s` holds (0: none, so that an empty
