@@ -447,9 +447,9 @@ fn cell<const NH: usize>(
 /// Owned parameters (or gradient accumulator) of an [`Lstm`]; about `16·NH·(NI+NH+2)` bytes
 /// (≈ 270 KB for NI = 4, NH = 128): keep it in a `static` or a `Box`, not on the stack.
 #[derive(Clone, Debug, PartialEq)]
-// On a host, cache-line aligned (with `w_ih` a whole number of lines, `w_hh` is too), so no
-// vector load of a weight row straddles two lines; the M4F has no cache, and its statics
-// keep their size.
+// On a host, cache-line aligned, so that no vector load of a `w_ih` row straddles two lines
+// (nor of a `w_hh` row where `w_ih`, 16·NI·NH bytes, is whole lines: NH = 32 and 128); the
+// M4F has no cache, and its statics keep their layout.
 #[cfg_attr(not(target_arch = "arm"), repr(C, align(64)))]
 pub struct LstmParams<const NI: usize, const NH: usize> {
     /// Input weights, `w_ih[k][gate][j]`.
