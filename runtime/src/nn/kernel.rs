@@ -161,12 +161,7 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
         }
         for b in 0..nb {
             let cols = b * MANY_BLOCK..(b + 1) * MANY_BLOCK;
-            let mut acc = [[0.0f32; MANY_BLOCK]; B];
-            for (a, y) in acc.iter_mut().zip(ys.iter()) {
-                if let Some(yb) = y.get(cols.clone()) {
-                    a.copy_from_slice(yb);
-                }
-            }
+            let mut acc: [[f32; MANY_BLOCK]; B] = load_block(ys, cols.clone());
             for (row, xr) in wc.chunks_exact(n).zip(&xt) {
                 let Some(wb) = row.get(cols.clone()) else {
                     continue;
@@ -177,11 +172,7 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
                     }
                 }
             }
-            for (a, y) in acc.iter().zip(ys.iter_mut()) {
-                if let Some(yb) = y.get_mut(cols.clone()) {
-                    yb.copy_from_slice(a);
-                }
-            }
+            store_block(ys, cols, &acc);
         }
     }
     let t0 = nb * MANY_BLOCK;
@@ -193,6 +184,36 @@ pub fn gemv_acc_many<const B: usize>(ys: &mut [&mut [f32]; B], w: &[f32], xs: &[
             if let Some(wt) = row.get(t0..) {
                 axpy(yt, xi, wt);
             }
+        }
+    }
+}
+
+/// Outputs `cols` of each of the `B` vectors `ys`, as a block of accumulators (zeros where a
+/// vector is too short).
+#[inline(always)]
+fn load_block<const B: usize, const K: usize>(
+    ys: &[&mut [f32]; B],
+    cols: core::ops::Range<usize>,
+) -> [[f32; K]; B] {
+    let mut acc = [[0.0f32; K]; B];
+    for (a, y) in acc.iter_mut().zip(ys.iter()) {
+        if let Some(yb) = y.get(cols.clone()) {
+            a.copy_from_slice(yb);
+        }
+    }
+    acc
+}
+
+/// Writes a [`load_block`] block back to outputs `cols` (of the vectors long enough).
+#[inline(always)]
+fn store_block<const B: usize, const K: usize>(
+    ys: &mut [&mut [f32]; B],
+    cols: core::ops::Range<usize>,
+    acc: &[[f32; K]; B],
+) {
+    for (a, y) in acc.iter().zip(ys.iter_mut()) {
+        if let Some(yb) = y.get_mut(cols.clone()) {
+            yb.copy_from_slice(a);
         }
     }
 }
@@ -267,12 +288,7 @@ fn packed_blocks<const B: usize, const NI: usize, const NH: usize, const SUB: us
         let (bx, bh) = block.split_at(NI);
         for s in 0..PACK / SUB {
             let cols = q * PACK + s * SUB..q * PACK + (s + 1) * SUB;
-            let mut acc = [[0.0f32; SUB]; B];
-            for (a, y) in acc.iter_mut().zip(ys.iter()) {
-                if let Some(yb) = y.get(cols.clone()) {
-                    a.copy_from_slice(yb);
-                }
-            }
+            let mut acc: [[f32; SUB]; B] = load_block(ys, cols.clone());
             for (rows, inputs) in [(bx, &xt[..]), (bh, &ht[..])] {
                 for (row, xr) in rows.iter().zip(inputs) {
                     let Some(r) = row.0.as_chunks::<SUB>().0.get(s) else {
@@ -285,11 +301,7 @@ fn packed_blocks<const B: usize, const NI: usize, const NH: usize, const SUB: us
                     }
                 }
             }
-            for (a, y) in acc.iter().zip(ys.iter_mut()) {
-                if let Some(yb) = y.get_mut(cols.clone()) {
-                    yb.copy_from_slice(a);
-                }
-            }
+            store_block(ys, cols, &acc);
         }
     }
 }
