@@ -1,11 +1,12 @@
 //! Network kernels at the paper's sizes: LSTM 4 → 128 (step, gate recompute, two samples in one
-//! pass, VJP), the head, the init nets and the 4×480×480 CNN; and the core's f32 ceiling (the
-//! add latency, which gives the clock, and independent multiply-add throughput).
+//! pass, VJP), the head, the init nets, the 4×480×480 CNN and one step's gate activations; and
+//! the core's f32 ceiling (the add latency, which gives the clock, and independent
+//! multiply-add throughput).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use tfstl::encoder::{CnnParams, InitStateParams, InitStateTape, PaperCnn, PaperCnnScratch};
-use tfstl::nn::{DenseParams, Gates, LstmParams, LstmState, ParamSet};
+use tfstl::nn::{DenseParams, GATE_G, Gates, LstmParams, LstmState, ParamSet, act};
 
 const NX: usize = 4;
 const NH: usize = 128;
@@ -148,19 +149,40 @@ fn bench_cnn(c: &mut Criterion) {
     group.finish();
 }
 
-/// The f32 ceiling of one core: 1024 dependent adds (their latency, 3 cycles on Zen 1, gives
-/// the clock) and 24 independent multiply-adds (6 chains of 4 lanes, enough to hide the add
-/// latency, few enough to stay in 16 vector registers) × 1024 with one load each round, which
-/// only the core's multiply and add pipes limit.
+/// One LSTM step's gate nonlinearities at NH = 128 (σ on 384 pre-activations, `tanh` on
+/// 128, spread over ±4), as `Lstm::gates` applies them after its products.
+fn bench_activations(c: &mut Criterion) {
+    let z0: Gates<NH> = core::array::from_fn(|g| {
+        core::array::from_fn(|j| ((g * NH + j) * 37 % 512) as f32 / 64.0 - 4.0)
+    });
+    let mut z = z0;
+    c.bench_function("gate_activations_4x128", |b| {
+        b.iter(|| {
+            z = black_box(z0);
+            for (g, zg) in z.iter_mut().enumerate() {
+                let f = if g == GATE_G { act::tanh } else { act::sigmoid };
+                zg.iter_mut().for_each(|v| *v = f(*v));
+            }
+            black_box(&z);
+        })
+    });
+}
+
+/// The f32 ceiling of one core: 1024 dependent adds (their latency, 3 cycles on Zen 1 and
+/// Zen 3, gives the clock; the chain runs on from one iteration into the next, so that the
+/// core cannot overlap one iteration's adds with the next's, which made an earlier version of
+/// this bench read a 6 % faster clock on Zen 3) and 24 independent multiply-adds (6 chains of
+/// 4 lanes, enough to hide the add latency, few enough to stay in 16 vector registers) × 1024
+/// with one load each round, which only the core's multiply and add pipes limit.
 fn bench_peak(c: &mut Criterion) {
+    let mut s = 0.0f32;
     c.bench_function("f32_add_chain_1024", |b| {
         b.iter(|| {
             let a = black_box(1.0e-3f32);
-            let mut s = black_box(0.0f32);
             for _ in 0..1024 {
                 s += a;
             }
-            s
+            black_box(s)
         })
     });
     let ys: Vec<[f32; 4]> = (0..64).map(|i| [1.0 + i as f32 * 1e-3; 4]).collect();
@@ -186,6 +208,7 @@ criterion_group!(
     bench_lstm,
     bench_head_and_init,
     bench_cnn,
+    bench_activations,
     bench_peak
 );
 criterion_main!(benches);
