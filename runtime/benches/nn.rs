@@ -160,8 +160,11 @@ fn bench_activations(c: &mut Criterion) {
         b.iter(|| {
             z = black_box(z0);
             for (g, zg) in z.iter_mut().enumerate() {
-                let f = if g == GATE_G { act::tanh } else { act::sigmoid };
-                zg.iter_mut().for_each(|v| *v = f(*v));
+                if g == GATE_G {
+                    zg.iter_mut().for_each(|v| *v = act::tanh(*v));
+                } else {
+                    zg.iter_mut().for_each(|v| *v = act::sigmoid(*v));
+                }
             }
             black_box(&z);
         })
