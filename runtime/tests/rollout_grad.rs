@@ -1,6 +1,6 @@
 //! End-to-end gradients of the closed loop against finite differences: ∂E[ρ]/∂head (smooth,
 //! and exact away from kinks), ∂loss/∂(LSTM, head, initial state) with teacher forcing and
-//! control seeds, and full vs recompute vs checkpointed tapes.
+//! control seeds (the same two modes), and full vs recompute vs checkpointed tapes.
 
 mod closed_loop;
 
@@ -309,8 +309,9 @@ fn checkpointed_tapes_give_identical_training_gradients() {
 }
 
 /// A training-style loss over a rollout from the initial state, with teacher forcing:
-/// smooth ρ + 0.3·Σ|x̂ − demo|² + 0.2·Σ|u − demo_u|².
+/// ρ (in `mode`) + 0.3·Σ|x̂ − demo|² + 0.2·Σ|u − demo_u|².
 struct Training {
+    mode: Mode,
     w: Weights,
     demo: Vec<[f32; NX]>,
     demo_u: Vec<[f32; NU]>,
@@ -319,12 +320,18 @@ struct Training {
 }
 
 impl Training {
+    /// The loss with smooth robustness (β = 3).
     fn new() -> Self {
+        Self::with_mode(Mode::Smooth { beta: 3.0 })
+    }
+
+    fn with_mode(mode: Mode) -> Self {
         let w = Weights::random(21);
         let (demo, _) = history(&Weights::random(22), T);
         let demo_u = (0..T).map(|k| [0.3 * (k as f32).sin(), 0.05]).collect();
         let forced = (0..T).map(|k| k % 3 == 1).collect();
         Training {
+            mode,
             w,
             demo,
             demo_u,
@@ -360,6 +367,16 @@ impl Training {
         (r, teacher)
     }
 
+    /// How many components the gradient has: the LSTM's, the head's and the initial state's.
+    fn parameters(&self) -> usize {
+        let n = |p: &dyn Fn(usize) -> usize, k: usize| (0..k).map(p).sum::<usize>();
+        n(
+            &|i| self.w.lstm.tensor(i).len(),
+            LstmParams::<NX, NH>::TENSORS,
+        ) + n(&|i| self.w.head.tensor(i).len(), 2)
+            + 2 * NH
+    }
+
     fn loss(
         &self,
         lstm: &LstmParams<NX, NH>,
@@ -376,7 +393,7 @@ impl Training {
         let mut tape = Box::new(Tape::<NX, NU, NH, T, N>::new());
         let (r, teacher) =
             self.record(&policy, head, init, &mut tape, None::<&mut GateTape<NH, 0>>);
-        let mode = Mode::Smooth { beta: 3.0 };
+        let mode = self.mode;
         let mut buf = Box::new(TrajectoryBuffers::<NX, N, NS, CAP>::new());
         let pred = &tape.states()[1..];
         let mut loss = robustness(
@@ -441,24 +458,55 @@ impl Training {
 #[test]
 fn all_parameter_gradients_with_teacher_forcing() {
     let tr = Training::new();
+    let checked = all_parameter_gradients(&tr, false);
+    assert_eq!(checked, tr.parameters());
+}
+
+#[test]
+fn all_parameter_gradients_exact_away_from_kinks() {
+    // Exact robustness is piecewise smooth: a component whose one-sided differences disagree
+    // moves a min/max argument across a tie within ±H, and is skipped; every other one must
+    // match, and most must be checked.
+    let tr = Training::with_mode(Mode::Exact);
+    let checked = all_parameter_gradients(&tr, true);
+    let total = tr.parameters();
+    assert!(
+        checked * 4 >= total * 3,
+        "only {checked} of {total} components were away from kinks"
+    );
+}
+
+/// Checks ∂loss/∂(LSTM, head, initial state) of `tr` against central differences (skipping
+/// components at a kink where `skip_kinks`); returns how many components it checked.
+fn all_parameter_gradients(tr: &Training, skip_kinks: bool) -> usize {
     let init = lstm_state(31);
     let mut gl = Box::new(LstmParams::zeros());
     let mut gh = DenseParams::zeros();
     let mut gi = LstmState::zeros();
-    tr.loss(
+    let f0 = tr.loss(
         &tr.w.lstm,
         &tr.w.head,
         &init,
         Some((&mut gl, &mut gh, &mut gi)),
     );
-
+    let mut checked = 0;
     let fd_l = fd_params(&*tr.w.lstm, H, |l| tr.loss(l, &tr.w.head, &init, None));
     for i in 0..LstmParams::<NX, NH>::TENSORS {
-        check(&format!("lstm tensor {i}"), gl.tensor(i), &fd_l[i], false);
+        checked += check(
+            &format!("lstm tensor {i}"),
+            gl.tensor(i),
+            &fd_l[i],
+            skip_kinks,
+        );
     }
     let fd_h = fd_params(&tr.w.head, H, |h| tr.loss(&tr.w.lstm, h, &init, None));
     for i in 0..2 {
-        check(&format!("head tensor {i}"), gh.tensor(i), &fd_h[i], false);
+        checked += check(
+            &format!("head tensor {i}"),
+            gh.tensor(i),
+            &fd_h[i],
+            skip_kinks,
+        );
     }
     // The initial state, as two parameter-like vectors.
     for which in 0..2 {
@@ -472,17 +520,17 @@ fn all_parameter_gradients_with_teacher_forcing() {
             };
             *vp += H;
             *vm -= H;
-            let fd = (tr.loss(&tr.w.lstm, &tr.w.head, &p, None)
-                - tr.loss(&tr.w.lstm, &tr.w.head, &m, None))
-                / (2.0 * H as f64);
-            let g = if which == 0 { gi.h[j] } else { gi.c[j] };
-            let err = (g as f64 - fd).abs();
-            assert!(
-                err <= ATOL + RTOL * fd.abs(),
-                "init[{which}][{j}]: {g} vs {fd}"
+            let (fp, fm) = (
+                tr.loss(&tr.w.lstm, &tr.w.head, &p, None),
+                tr.loss(&tr.w.lstm, &tr.w.head, &m, None),
             );
+            let h = H as f64;
+            let fd = [((fp - fm) / (2.0 * h), (fp - f0) / h, (f0 - fm) / h)];
+            let g = if which == 0 { gi.h[j] } else { gi.c[j] };
+            checked += check(&format!("init[{which}][{j}]"), &[g], &fd, skip_kinks);
         }
     }
+    checked
 }
 
 /// Nine disturbance samples: two lock-step groups of four and one left over.
