@@ -26,13 +26,16 @@ ROWS = [
     ("TF*-3 step, worst case, a tape per sample", "tfstar3_step_tapes", "tfstar3_step", True),
     ("TF step", "tf_step", "tf_step", False),
 ]
-# Goals at NH = 128: (criterion group, id) -> largest median in seconds.
+# Issue 3's goals at NH = 128. Times: (criterion group, id) -> largest median in seconds; the
+# TF*-3 step's is for the step as the host runs it (a tape per sample, what the host tools use).
 GOALS = {
     ("rollout_rho", "nh128_m1"): 0.3e-3,
-    ("tfstar3_step", "nh128_m4"): 5e-3,
     ("tfstar3_step_tapes", "nh128_m4"): 5e-3,
 }
+# The speed-up goal is for "the same step" in torch eager: the worst-case TF*-3 step at M = 4,
+# with either buffers. Every other row's speed-up is printed, and those below it listed.
 SPEEDUP_GOAL = 20.0
+SPEEDUP_GOALS = {("tfstar3_step", "nh128_m4"), ("tfstar3_step_tapes", "nh128_m4")}
 
 
 def fmt_time(s):
@@ -84,6 +87,7 @@ def main():
     print("| benchmark | NH | M | tfstl | torch eager | speed-up | goal |")
     print("|---|---:|---:|---:|---:|---:|---|")
     misses = []
+    below = []
     for label, group, tkey, per_m in ROWS:
         for nh in NHS:
             for m in MS if per_m else (None,):
@@ -98,9 +102,13 @@ def main():
                     goal.append(f"≤ {fmt_time(lim)}: {'met' if ok else 'MISSED'}")
                     if not ok:
                         misses.append(f"{group}/{bid} {fmt_time(ours)} > {fmt_time(lim)}")
-                if ratio is not None and ratio < SPEEDUP_GOAL:
-                    goal.append(f"< {SPEEDUP_GOAL:.0f}×")
-                    misses.append(f"{group}/{bid} speed-up {ratio:.1f}× < {SPEEDUP_GOAL:.0f}×")
+                if (group, bid) in SPEEDUP_GOALS:
+                    ok = ratio is not None and ratio >= SPEEDUP_GOAL
+                    goal.append(f"≥ {SPEEDUP_GOAL:.0f}×: {'met' if ok else 'MISSED'}")
+                    if not ok:
+                        misses.append(f"{group}/{bid} speed-up {ratio or 0:.1f}× < {SPEEDUP_GOAL:.0f}×")
+                elif ratio is not None and ratio < SPEEDUP_GOAL:
+                    below.append(f"{group}/{bid} {ratio:.1f}×")
                 print(
                     f"| {label} | {nh} | {m if m else '—'} | {fmt_time(ours)} | {fmt_time(theirs)} | "
                     f"{f'{ratio:.1f}×' if ratio else '—'} | {'; '.join(goal)} |"
@@ -126,6 +134,9 @@ def main():
             rg = abs(a["grad_norm"] - b["grad_norm"]) / max(abs(b["grad_norm"]), 1e-30)
             print(f"| {key} | {a['rho']:.6f} | {b['rho']:.6f} | {rr:.1e} | "
                   f"{a['grad_norm']:.6e} | {b['grad_norm']:.6e} | {rg:.1e} |")
+    if below:
+        print()
+        print(f"Rows below {SPEEDUP_GOAL:.0f}× (no goal of their own): " + "; ".join(below))
     if misses:
         print()
         print("Goals missed: " + "; ".join(misses))
