@@ -10,7 +10,7 @@
 //! The VJP recomputes BatchNorm, ReLU and the max-pool choice (ties: first in row-major window
 //! order wins; ReLU′(0) = 0) from the stored conv1 output.
 
-use crate::nn::ParamSet;
+use crate::nn::{ParamSet, act};
 
 /// Stride of both convolutions.
 pub const CONV_STRIDE: usize = 4;
@@ -227,7 +227,7 @@ impl<
             for py in 0..SP {
                 for px in 0..SP {
                     let (_, _, v) = Self::pool_argmax(&scratch.conv1[co], &bn, py, px);
-                    scratch.pool[co][py][px] = if v > 0.0 { v } else { 0.0 };
+                    scratch.pool[co][py][px] = act::relu(v);
                 }
             }
         }
@@ -295,7 +295,8 @@ impl<
             for py in 0..SP {
                 for px in 0..SP {
                     let (y, x, v) = Self::pool_argmax(&scratch.conv1[co], &bn, py, px);
-                    if v <= 0.0 {
+                    // ReLU′ is 0 at and below 0 (and where the forward pass gave 0 for NaN).
+                    if act::relu_grad_from_output(act::relu(v)) == 0.0 {
                         continue;
                     }
                     let g = scratch.dpool[co][py][px];

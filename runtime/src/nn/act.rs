@@ -1,4 +1,5 @@
-//! Activations and their VJPs expressed with the activation's output.
+//! Activations (`tanh`, the sigmoid, ReLU) and their VJPs expressed with the activation's
+//! output.
 //!
 //! `tanh` and the sigmoid are evaluated here rather than through `libm`: with only IEEE
 //! `+ − × ÷` and integer bit operations (no fused multiply-add, no table, no call), the same
@@ -83,6 +84,39 @@ pub fn tanh(x: f32) -> f32 {
 pub fn sigmoid(x: f32) -> f32 {
     let s = 1.0 / (1.0 + exp_clamped(-x));
     if x < -88.0 { 0.0 } else { s }
+}
+
+/// `ReLU(x) = max(x, 0)`, with `+0.0` for `x ≤ 0` and for NaN (the CNN encoder's, after its
+/// max-pool).
+#[inline]
+pub fn relu(x: f32) -> f32 {
+    if x > 0.0 { x } else { 0.0 }
+}
+
+/// Applies [`relu`] to every element.
+#[inline]
+pub fn relu_in_place(y: &mut [f32]) {
+    for v in y {
+        *v = relu(*v);
+    }
+}
+
+/// Given `y = relu(z)` and the adjoint `dy`, overwrites `dy` with `dz = dy` where `y > 0`, else
+/// 0 (`ReLU′(0) = 0`, the subgradient PyTorch uses; a non-finite `dy` is not let through).
+#[inline]
+pub fn relu_vjp_in_place(y: &[f32], dy: &mut [f32]) {
+    debug_assert_eq!(y.len(), dy.len());
+    for (d, &v) in dy.iter_mut().zip(y) {
+        if v <= 0.0 {
+            *d = 0.0;
+        }
+    }
+}
+
+/// Derivative of [`relu`] from its output `y`: 1 where `y > 0`, else 0.
+#[inline]
+pub fn relu_grad_from_output(y: f32) -> f32 {
+    if y > 0.0 { 1.0 } else { 0.0 }
 }
 
 /// Applies `tanh` to every element.
@@ -190,6 +224,31 @@ mod tests {
         assert_eq!(sigmoid(0.0), 0.5);
         assert!(tanh(f32::NAN).is_nan());
         assert!(sigmoid(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn relu_and_its_vjp() {
+        let mut y = [-2.0f32, -0.0, 0.0, 1e-30, 3.5, f32::NAN, f32::INFINITY];
+        relu_in_place(&mut y);
+        assert_eq!(
+            y.map(f32::to_bits),
+            [0.0f32, 0.0, 0.0, 1e-30, 3.5, 0.0, f32::INFINITY].map(f32::to_bits)
+        );
+        let mut d = [1.5f32; 7];
+        relu_vjp_in_place(&y, &mut d);
+        assert_eq!(d, [0.0, 0.0, 0.0, 1.5, 1.5, 0.0, 1.5]);
+        let mut d = [f32::NAN; 7];
+        relu_vjp_in_place(&y, &mut d);
+        assert_eq!(
+            d.map(|v| v.is_nan()),
+            [false, false, false, true, true, false, true]
+        );
+        // Central differences away from the kink.
+        for x in [-3.0f32, -0.25, 0.25, 2.0] {
+            let h = 1e-3;
+            let fd = (relu(x + h) - relu(x - h)) / (2.0 * h);
+            assert!((fd - relu_grad_from_output(relu(x))).abs() < 1e-3, "at {x}");
+        }
     }
 
     #[test]
