@@ -17,10 +17,11 @@
 //! VJPs take what the forward needs plus the output adjoint, **overwrite** the input adjoints
 //! and **accumulate** (`+=`) parameter gradients into an optional gradient struct.
 //!
-//! The paper's small MLPs are built from these layers, each with its forward pass and VJP: the
-//! environment-vector encoder ([`crate::encoder::MlpEncoder`]), the h0/c0 nets over [environment code,
-//! standardised x0] ([`crate::encoder::InitNet`], [`crate::encoder::InitState`]) and the control head (a
-//! [`Dense`] and a scaled `tanh`, [`crate::policy::Policy`]).
+//! The paper's small MLPs are built from these layers, each with its forward pass and VJP:
+//! the environment-vector encoder ([`crate::encoder::MlpEncoder`]), the h0/c0 nets over
+//! (environment code, standardised x0) ([`crate::encoder::InitNet`],
+//! [`crate::encoder::InitState`]) and the control head (a [`Dense`] and a scaled `tanh`,
+//! [`crate::policy::Policy`]).
 
 pub mod act;
 mod dense;
