@@ -101,8 +101,8 @@ pub fn relu_in_place(y: &mut [f32]) {
     }
 }
 
-/// Given `y = relu(z)` and the adjoint `dy`, overwrites `dy` with `dz = dy` where `y > 0`, else
-/// 0 (`ReLU′(0) = 0`, the subgradient PyTorch uses; a non-finite `dy` is not let through).
+/// Given `y = relu(z)` and the adjoint `dy`, overwrites `dy` with `dz`: `dy` where `y > 0`,
+/// else 0, even where `dy` is not finite (`ReLU′(0) = 0`, as in PyTorch).
 #[inline]
 pub fn relu_vjp_in_place(y: &[f32], dy: &mut [f32]) {
     debug_assert_eq!(y.len(), dy.len());
