@@ -369,12 +369,7 @@ impl Training {
 
     /// How many components the gradient has: the LSTM's, the head's and the initial state's.
     fn parameters(&self) -> usize {
-        let n = |p: &dyn Fn(usize) -> usize, k: usize| (0..k).map(p).sum::<usize>();
-        n(
-            &|i| self.w.lstm.tensor(i).len(),
-            LstmParams::<NX, NH>::TENSORS,
-        ) + n(&|i| self.w.head.tensor(i).len(), 2)
-            + 2 * NH
+        self.w.lstm.num_params() + self.w.head.num_params() + 2 * NH
     }
 
     fn loss(
