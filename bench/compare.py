@@ -4,7 +4,8 @@
 Reads target/criterion/<group>/<id>/new/estimates.json for the groups of
 runtime/benches/controller.rs, the JSON written by bench/torch_reference.py, and the
 "tfstl-check" lines of the bench log; prints a Markdown table with the speed-up of tfstl over
-torch eager, the goals of issue 3, and the cross-check of E[rho] and |grad| between the two.
+torch eager, the ratio of M = 4 to M = 1, the goals, and the cross-check of E[rho] and |grad|
+between the two.
 Standard library only.
 """
 
@@ -26,16 +27,22 @@ ROWS = [
     ("TF*-3 step, worst case, a tape per sample", "tfstar3_step_tapes", "tfstar3_step", True),
     ("TF step", "tf_step", "tf_step", False),
 ]
-# Issue 3's goals at NH = 128. Times: (criterion group, id) -> largest median in seconds; the
-# TF*-3 step's is for the step as the host runs it (a tape per sample, what the host tools use).
+# Goals at NH = 128. Times: (criterion group, id) -> largest median in seconds; the TF*-3
+# step's is for the step as the host runs it (a tape and a gate tape per sample, the buffers the
+# host tools use).
 GOALS = {
     ("rollout_rho", "nh128_m1"): 0.3e-3,
-    ("tfstar3_step_tapes", "nh128_m4"): 5e-3,
+    ("tfstar3_step_tapes", "nh128_m4"): 2e-3,
 }
-# The speed-up goal is for "the same step" in torch eager: the worst-case TF*-3 step at M = 4,
-# with either buffers. Every other row's speed-up is printed, and those below it listed.
-SPEEDUP_GOAL = 20.0
-SPEEDUP_GOALS = {("tfstar3_step", "nh128_m4"), ("tfstar3_step_tapes", "nh128_m4")}
+# Speed-ups over torch eager in the same run: (group, id) -> least speed-up; every other row
+# must reach ROW_SPEEDUP.
+SPEEDUP_GOALS = {
+    ("tfstar3_step_tapes", "nh128_m4"): 50.0,
+    ("rollout_rho", "nh128_m16"): 20.0,
+}
+ROW_SPEEDUP = 10.0
+# On every row, M = 4 may cost at most this many times M = 1.
+M4_OVER_M1 = 5.0
 
 
 def fmt_time(s):
@@ -84,17 +91,18 @@ def main():
         torch_json = json.load(f)
     tres = torch_json["results"]
 
-    print("| benchmark | NH | M | tfstl | torch eager | speed-up | goal |")
-    print("|---|---:|---:|---:|---:|---:|---|")
+    print("| benchmark | NH | M | tfstl | torch eager | speed-up | ÷ M = 1 | goal |")
+    print("|---|---:|---:|---:|---:|---:|---:|---|")
     misses = []
-    below = []
     for label, group, tkey, per_m in ROWS:
         for nh in NHS:
+            one = criterion_median(args.criterion, group, f"nh{nh}_m1", args.since) if per_m else None
             for m in MS if per_m else (None,):
                 bid = f"nh{nh}_m{m}" if per_m else f"nh{nh}"
                 ours = criterion_median(args.criterion, group, bid, args.since)
                 theirs = tres.get(f"{tkey}/{bid}", {}).get("median_s")
                 ratio = theirs / ours if ours and theirs else None
+                over = ours / one if ours and one and m != 1 else None
                 goal = []
                 if (group, bid) in GOALS:
                     lim = GOALS[(group, bid)]
@@ -102,16 +110,22 @@ def main():
                     goal.append(f"≤ {fmt_time(lim)}: {'met' if ok else 'MISSED'}")
                     if not ok:
                         misses.append(f"{group}/{bid} {fmt_time(ours)} > {fmt_time(lim)}")
-                if (group, bid) in SPEEDUP_GOALS:
-                    ok = ratio is not None and ratio >= SPEEDUP_GOAL
-                    goal.append(f"≥ {SPEEDUP_GOAL:.0f}×: {'met' if ok else 'MISSED'}")
+                want = SPEEDUP_GOALS.get((group, bid))
+                if want is not None:
+                    ok = ratio is not None and ratio >= want
+                    goal.append(f"≥ {want:.0f}× torch: {'met' if ok else 'MISSED'}")
                     if not ok:
-                        misses.append(f"{group}/{bid} speed-up {ratio or 0:.1f}× < {SPEEDUP_GOAL:.0f}×")
-                elif ratio is not None and ratio < SPEEDUP_GOAL:
-                    below.append(f"{group}/{bid} {ratio:.1f}×")
+                        misses.append(f"{group}/{bid} speed-up {ratio or 0:.1f}× < {want:.0f}×")
+                elif ratio is not None and ratio < ROW_SPEEDUP:
+                    goal.append(f"≥ {ROW_SPEEDUP:.0f}× torch: MISSED")
+                    misses.append(f"{group}/{bid} speed-up {ratio:.1f}× < {ROW_SPEEDUP:.0f}×")
+                if m == 4 and over is not None and over > M4_OVER_M1:
+                    goal.append(f"≤ {M4_OVER_M1:.0f}× M = 1: MISSED")
+                    misses.append(f"{group}/{bid} {over:.2f}× its M = 1")
                 print(
                     f"| {label} | {nh} | {m if m else '—'} | {fmt_time(ours)} | {fmt_time(theirs)} | "
-                    f"{f'{ratio:.1f}×' if ratio else '—'} | {'; '.join(goal)} |"
+                    f"{f'{ratio:.1f}×' if ratio else '—'} | {f'{over:.2f}' if over else '—'} | "
+                    f"{'; '.join(goal)} |"
                 )
     meta = torch_json.get("meta", {})
     print()
@@ -134,9 +148,9 @@ def main():
             rg = abs(a["grad_norm"] - b["grad_norm"]) / max(abs(b["grad_norm"]), 1e-30)
             print(f"| {key} | {a['rho']:.6f} | {b['rho']:.6f} | {rr:.1e} | "
                   f"{a['grad_norm']:.6e} | {b['grad_norm']:.6e} | {rg:.1e} |")
-    if below:
-        print()
-        print(f"Rows below {SPEEDUP_GOAL:.0f}× (no goal of their own): " + "; ".join(below))
+    print()
+    print(f"Goals: the times and speed-ups marked; every other row ≥ {ROW_SPEEDUP:.0f}× torch; "
+          f"every M = 4 row ≤ {M4_OVER_M1:.0f}× its M = 1.")
     if misses:
         print()
         print("Goals missed: " + "; ".join(misses))

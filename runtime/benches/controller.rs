@@ -1,4 +1,4 @@
-//! End-to-end controller costs at the paper's sizes (issue 3), one host core.
+//! End-to-end controller costs at the paper's sizes, one host core.
 //!
 //! NH ∈ {32, 128}, T = 55 (N = 56 states), M ∈ {1, 4, 16} disturbance samples, the paper's
 //! coverage spec `((F G[0,8] cov) U (F G goal)) & G !obs` for x_cov = 5, exact semantics:
@@ -433,6 +433,11 @@ impl<'a, const NH: usize> Ctx<'a, NH> {
 }
 
 fn benches(c: &mut Criterion) {
+    eprintln!(
+        "tfstl-build vector_unit={} lock_step={}",
+        tfstl::nn::kernel::VECTOR_UNIT,
+        tfstl::nn::kernel::LOCK_STEP
+    );
     let (s32, s128) = (Setup::<32>::new(), Setup::<128>::new());
     let (formula, signals) = (formula(), signals());
     let packed = std::env::var_os("TFSTL_BENCH_UNPACKED").is_none();

@@ -6,7 +6,10 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use tfstl::encoder::{CnnParams, InitStateParams, InitStateTape, PaperCnn, PaperCnnScratch};
-use tfstl::nn::{DenseParams, GATE_G, Gates, LstmParams, LstmState, ParamSet, act};
+use tfstl::nn::kernel::LOCK_STEP;
+use tfstl::nn::{
+    DenseParams, GATE_G, Gates, LstmParams, LstmState, PackRow, ParamSet, act, pack_rows,
+};
 
 const NX: usize = 4;
 const NH: usize = 128;
@@ -54,6 +57,24 @@ fn bench_lstm(c: &mut Criterion) {
             )
         })
     });
+    // The lock-step kernels against one sample's, as the rollouts use them: the forward
+    // products from the packed copy, the backward's transposed products.
+    let mut rows = vec![PackRow::ZERO; pack_rows(NX, NH)];
+    lstm.pack_into(&mut rows).expect("sized by pack_rows");
+    let packed = lstm.with_pack(&rows).expect("its own copy");
+    c.bench_function("lstm_gates_packed_1x4x128", |b| {
+        b.iter(|| packed.gates(black_box(&x), black_box(&s0.h), &mut gates))
+    });
+    let mut gates_l: [Gates<NH>; LOCK_STEP] = [[[0.0; NH]; 4]; LOCK_STEP];
+    c.bench_function("lstm_gates_packed_lock_step_4x128", |b| {
+        b.iter(|| {
+            packed.gates_many(
+                black_box(&[&x; LOCK_STEP]),
+                black_box(&[&s0.h; LOCK_STEP]),
+                &mut gates_l.each_mut(),
+            )
+        })
+    });
     lstm.step(&x, &s0, &mut out, &mut gates);
     let mut grad = Box::new(LstmParams::<NX, NH>::zeros());
     let mut dz: Gates<NH> = [[0.0; NH]; 4];
@@ -73,6 +94,25 @@ fn bench_lstm(c: &mut Criterion) {
                 Some(&mut dx),
                 Some(&mut *grad),
                 &mut dz,
+            );
+            black_box(d)
+        })
+    });
+    let mut dx_l = [[0.0; NX]; LOCK_STEP];
+    let mut dz_l: [Gates<NH>; LOCK_STEP] = [[[0.0; NH]; 4]; LOCK_STEP];
+    c.bench_function("lstm_vjp_lock_step_4x128", |b| {
+        b.iter(|| {
+            let mut d = [LstmState {
+                h: [0.01; NH],
+                c: [0.02; NH],
+            }; LOCK_STEP];
+            lstm.vjp_many(
+                &[&s0; LOCK_STEP],
+                &[&gates; LOCK_STEP],
+                &[&out.c; LOCK_STEP],
+                &mut d.each_mut(),
+                &mut dx_l.each_mut(),
+                &mut dz_l.each_mut(),
             );
             black_box(d)
         })

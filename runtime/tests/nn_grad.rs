@@ -691,10 +691,12 @@ proptest! {
 
     /// `gemv_t_many` (three, four and five adjoints), its row-group form (groups of 1, 4 and
     /// 8 rows) and `gemv_t_many2` (two matrices, four adjoints) give each adjoint the bits of
-    /// a `dot` per row (input counts around the groups, lengths around the lanes).
+    /// a `dot` per row (input counts around the groups, lengths around the lanes, and around
+    /// the vector kernels' buffer sizes: 16 and 64 chunks of 8, and beyond).
     #[test]
     fn gemv_t_many_is_a_dot_per_row_and_adjoint(
-        (ni, no, w, dy) in (0usize..11, 0usize..40).prop_flat_map(|(ni, no)| (
+        (ni, no, w, dy) in (0usize..11, prop_oneof![0usize..40, 120usize..140, 500usize..530])
+            .prop_flat_map(|(ni, no)| (
             Just(ni), Just(no),
             prop::collection::vec(-10.0f32..10.0, ni * no),
             prop::collection::vec(prop::collection::vec(-10.0f32..10.0, no), 5),

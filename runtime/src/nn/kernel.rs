@@ -5,8 +5,16 @@
 //! outputs without changing any lane's order of operations), and reductions use [`LANES`]
 //! explicit partial sums combined in a fixed tree. No fused multiply-add is ever used.
 
-#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx",
+    not(target_feature = "avx512f")
+))]
 mod avx;
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+mod avx512;
+#[cfg(target_arch = "x86_64")]
+mod x86;
 
 /// Number of partial sums in [`dot`].
 pub const LANES: usize = 8;
@@ -22,22 +30,30 @@ pub fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
 
 // Block sizes for the vector unit the build targets: AVX-512 (32 registers of 16 lanes), AVX2
 // (16 of 8), else SSE2 on x86-64 (16 of 4) or 32-bit Arm (32 single registers). None of them
-// changes a bit: they only group outputs (or rows) whose sums keep their order either way. Host
-// builds target the CPU that builds them (the workspace's `.cargo/config.toml`). Figures are
-// rollout + ρ, the full-tape backward and the worst-case TF*-3 step at NH = 128 (`cargo bench
-// -p tfstl --bench controller`), AVX-512 and AVX2 on AMD EPYC (Zen 5, the AVX2 build for
-// `x86-64-v3`), SSE2 on Zen 1, Arm under QEMU.
+// changes a bit: they only group outputs (or rows) whose sums keep their order either way. Each
+// is the fastest measured for its unit (`bench/results.md`, `firmware/PERFORMANCE.md`).
 const AVX512: bool = cfg!(target_feature = "avx512f");
 const AVX2: bool = cfg!(target_feature = "avx2");
 
-/// Outputs per block of [`gemv_acc`]. AVX-512: 128 against 64 and 16, 186 against 216 and
-/// 570 µs at M = 1; AVX2: 64 (214 µs); SSE2: 16 against 24 and 32; Arm: 20, then [`BLOCK2`]
-/// for what is left. An NH = 128 gate evaluation under QEMU (`cargo run --release --bin
-/// kernels` in `firmware/`) takes 180 636 instructions with 20 then 12, 181 408 with 20 then
-/// 6, 181 532 with 22 then 6, 182 212 with 18 then 8, 183 760 with 16 then 8, 304 356 with
-/// 24 (the accumulators spill), 190 140 with 12 and 211 476 with 8, once [`gemv_acc`] is
-/// inlined into its caller (without, a runtime unroll makes it 248 984); two input rows per
-/// pass: 245 684.
+/// The vector unit this build's kernels were compiled for: `avx512`, `avx2`, `avx`, `sse2`,
+/// `arm` or `portable` (the bits are the same on every one; only the speed differs).
+pub const VECTOR_UNIT: &str = if AVX512 {
+    "avx512"
+} else if AVX2 {
+    "avx2"
+} else if cfg!(all(target_arch = "x86_64", target_feature = "avx")) {
+    "avx"
+} else if cfg!(target_arch = "x86_64") {
+    "sse2"
+} else if cfg!(target_arch = "arm") {
+    "arm"
+} else {
+    "portable"
+};
+
+/// Outputs per block of [`gemv_acc`]: a block's sums stay in registers across all inputs, as
+/// many as the unit holds without spilling (on Arm 20, then [`BLOCK2`] for what is left: the
+/// fewest instructions of the sizes tried under QEMU).
 const BLOCK: usize = if AVX512 {
     128
 } else if AVX2 {
@@ -52,23 +68,19 @@ const BLOCK: usize = if AVX512 {
 /// after it goes one [`axpy`] per input.
 const BLOCK2: usize = if cfg!(target_arch = "arm") { 12 } else { BLOCK };
 
-/// Outputs per sample per block of [`gemv_acc_many`]. AVX-512 with four samples: 64 against 16
-/// and 32, 1.4 against 2.1 and 44 ms at M = 16 (32 falls off a code-generation cliff, as do
-/// eight samples at once); AVX2 with four: 16 (8 accumulators; 32 would need all 16
-/// registers); SSE2 with two: 16 against 8.
+/// Outputs per sample per block of [`gemv_acc_many`] (the lock-step products without a packed
+/// copy): the accumulators of every sample in registers.
 const MANY_BLOCK: usize = if AVX512 { 64 } else { 16 };
 
-/// Rows per pass of [`gemv_t_rows`] in [`gemv_t`] on the host: 8 with AVX-512 (against 4 and
-/// 16) and AVX2 (full-tape backward at M = 1: 0.41 against 0.67 ms with 4), else 4.
+/// Rows per pass of [`gemv_t_rows`] in [`gemv_t`] on the host: eight with AVX2 or AVX-512,
+/// else four, so that each row's partial sums are independent chains of adds.
 const T_ROWS: usize = if AVX2 { 8 } else { 4 };
 
-/// Samples an estimate rolls out in lock step ([`gemv_acc_many`]'s `B`) when it has a tape
-/// for each, and a gradient back-propagates in lock step when it has a gate tape for each too
-/// ([`gemv_t_many`]'s `B`): four with AVX-512 (0.49 against 0.55 ms for two at M = 4; eight
-/// in four-sample groups over L1-resident rows gained nothing) and with AVX2 (Zen 3, before
-/// the packed copy: rollout + ρ at NH = 128, M = 16 2.98 against 3.76 ms for two, the
-/// worst-case TF*-3 step at M = 4 with a tape per sample 5.66 against 6.44 ms), else two (four tapes crowded the weights out
-/// of a 512 KiB L2 on Zen 1).
+/// Samples an estimate rolls out in lock step ([`gemv_acc_packed`]'s and [`gemv_acc_many`]'s
+/// `B`) when it has a tape for each, and a gradient back-propagates in lock step when it has a
+/// gate tape for each too ([`gemv_t_many`]'s `B`): four with AVX2 or AVX-512, each weight
+/// loaded once for four samples' products in registers; two with SSE2, whose 16 registers
+/// hold no more.
 pub const LOCK_STEP: usize = if AVX512 || AVX2 { 4 } else { 2 };
 
 /// `y[o] += Σ_i x[i] · w[i·n + o]`, `n = y.len()`, accumulated over `i` in index order.
@@ -253,12 +265,10 @@ pub(crate) struct Lines<T>(pub(crate) T);
 ///
 /// `p` holds the weights in blocks of [`PACK`] outputs: block `q`'s `NI + NH` rows are
 /// consecutive, row `r` the weights from input `r` (the `x` then the `h` ones) to outputs
-/// `q·PACK ..`. Each block streams from memory in order, where [`gemv_acc`] reads a few
-/// floats from rows 2 KiB apart. On Zen 3 (AVX2) a 512 × 128 product for four samples took
-/// 7.0 µs against 9.4 µs with [`gemv_acc_many`] (a scratch benchmark), rollout + ρ at
-/// NH = 128, M = 1 212.7 against 282.8 µs. A block is taken 32 outputs at a time for up to
-/// three samples (four registers each), 16 for four or more (blocks of 16 were 8 % faster
-/// for four samples but 33 % slower for one).
+/// `q·PACK ..`, so each block streams from memory in order, where [`gemv_acc`] reads a few
+/// floats from rows 2 KiB apart. On x86-64 the block's accumulators are held in vector
+/// registers written out (`x86`: SSE, AVX or AVX-512), elsewhere in blocks of 32 outputs for
+/// up to three samples and 16 for four or more (the measurements: `bench/results.md`).
 #[inline]
 pub fn gemv_acc_packed<const B: usize, const NI: usize, const NH: usize>(
     ys: &mut [&mut [f32]; B],
@@ -266,7 +276,11 @@ pub fn gemv_acc_packed<const B: usize, const NI: usize, const NH: usize>(
     xs: &[&[f32; NI]; B],
     hs: &[&[f32; NH]; B],
 ) {
-    if B >= 4 && !AVX512 {
+    #[cfg(target_arch = "x86_64")]
+    if x86::packed::<x86::Widest, B, NI, NH>(ys, p, xs, hs) {
+        return;
+    }
+    if B >= 4 {
         packed_blocks::<B, NI, NH, 16>(ys, p, xs, hs);
     } else {
         packed_blocks::<B, NI, NH, 32>(ys, p, xs, hs);
@@ -476,11 +490,8 @@ fn t_finish(s: &[f32; LANES], wt: &[f32], dyr: &[f32], (o0, ni, i): (usize, usiz
 
 /// [`gemv_t`] for `B` adjoints in one pass over `w`: `dx[b][i] = Σ_o w[i·n + o] · dy[b][o]`,
 /// each a [`dot`] bit for bit, each weight loaded once for all `B` (a backward pass over `B`
-/// rollouts in lock step). With AVX-512 two rows per pass, every adjoint's partial sums in
-/// registers (four rows fell off a code-generation cliff: the partial sums went to the stack,
-/// 6.8 against 0.82 ms for a gradient at NH = 128, M = 4); with AVX two rows by four
-/// adjoints in registers written out (`avx`, up to 512 outputs); elsewhere
-/// [`gemv_t_many_rows`].
+/// rollouts in lock step). With AVX-512 or AVX the partial sums are held in registers written
+/// out (`avx512`, `avx`; up to 512 outputs); elsewhere [`gemv_t_many_rows`].
 #[inline]
 pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
     if !uniform(dx, dy) {
@@ -489,16 +500,14 @@ pub fn gemv_t_many<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[
         }
         return;
     }
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-    if !AVX512 && avx::gemv_t_many([(dx, w)], dy) {
-        return;
+    if !simd_t_many([(dx, w)], dy) {
+        gemv_t_many_rows::<B, T_ROWS>(dx, w, dy);
     }
-    gemv_t_many_uniform(dx, w, dy);
 }
 
 /// [`gemv_t_many`] of two matrices against the same adjoints (an LSTM's `w_hh` and `w_ih`):
-/// the bits of two calls; with AVX the adjoints are interleaved once for both (on Zen 3 the
-/// four-row `w_ih` product cost as much again in interleaving as in products).
+/// the bits of two calls; with AVX or AVX-512 the adjoints are interleaved once for both (the
+/// short `w_ih` product would otherwise cost as much again in interleaving as in products).
 #[inline]
 pub fn gemv_t_many2<'a, const B: usize>(
     dx: &mut [&'a mut [f32]; B],
@@ -507,9 +516,7 @@ pub fn gemv_t_many2<'a, const B: usize>(
     w2: &[f32],
     dy: &[&[f32]; B],
 ) {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-    if !AVX512 && uniform(dx, dy) && uniform(dx2, dy) && avx::gemv_t_many([(dx, w), (dx2, w2)], dy)
-    {
+    if uniform(dx, dy) && uniform(dx2, dy) && simd_t_many([(dx, w), (dx2, w2)], dy) {
         return;
     }
     gemv_t_many(dx, w, dy);
@@ -523,55 +530,25 @@ fn uniform<const B: usize>(dx: &[&mut [f32]; B], dy: &[&[f32]; B]) -> bool {
     n != 0 && dy.iter().all(|d| d.len() == n) && dx.iter().all(|d| d.len() == ni)
 }
 
-/// [`gemv_t_many`] once [`uniform`] holds, without the AVX kernel.
+/// The transposed products of `targets` against uniform adjoints `dy` ([`uniform`]) by the
+/// build's vector kernel (`avx512` or `avx`); `false`, doing nothing, where there is none or
+/// it does not take the shape.
 #[inline]
-fn gemv_t_many_uniform<const B: usize>(dx: &mut [&mut [f32]; B], w: &[f32], dy: &[&[f32]; B]) {
-    let n = dy.first().map_or(0, |d| d.len());
-    let ni = dx.first().map_or(0, |d| d.len());
-    if !AVX512 {
-        return gemv_t_many_rows::<B, T_ROWS>(dx, w, dy);
-    }
-    let nc = n / LANES;
-    let Some(chunks) = cut_chunks(dy, nc) else {
-        return;
-    };
-    let mut rows = w.chunks_exact(n);
-    let mut i = 0;
-    while i + 2 <= ni {
-        let (Some(r0), Some(r1)) = (rows.next(), rows.next()) else {
-            return;
-        };
-        let Some([c0, c1]) = cut_chunks(&[r0, r1], nc) else {
-            return;
-        };
-        let mut s0 = [[0.0f32; LANES]; B];
-        let mut s1 = [[0.0f32; LANES]; B];
-        for (k, (x0, x1)) in c0.iter().zip(c1).enumerate() {
-            for b in 0..B {
-                let y = &chunks[b][k];
-                for l in 0..LANES {
-                    s0[b][l] += x0[l] * y[l];
-                    s1[b][l] += x1[l] * y[l];
-                }
-            }
-        }
-        for (r, (s, row)) in [(&s0, r0), (&s1, r1)].into_iter().enumerate() {
-            let tail = row.as_chunks::<LANES>().1;
-            for ((d, sb), y) in dx.iter_mut().zip(s).zip(dy) {
-                if let Some(v) = d.get_mut(i + r) {
-                    *v = finish(sb, tail, y.as_chunks::<LANES>().1);
-                }
-            }
-        }
-        i += 2;
-    }
-    for (r, row) in rows.enumerate() {
-        for (d, y) in dx.iter_mut().zip(dy) {
-            if let Some(v) = d.get_mut(i + r) {
-                *v = dot(row, y);
-            }
-        }
-    }
+#[allow(unused_variables)]
+fn simd_t_many<const B: usize, const K: usize>(
+    targets: [(&mut [&mut [f32]; B], &[f32]); K],
+    dy: &[&[f32]; B],
+) -> bool {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+    return avx512::gemv_t_many(targets, dy);
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx",
+        not(target_feature = "avx512f")
+    ))]
+    return avx::gemv_t_many(targets, dy);
+    #[allow(unreachable_code)]
+    false
 }
 
 /// [`gemv_t_many`] `R` rows at a time, each group taken by every adjoint in turn

@@ -39,9 +39,27 @@ pub(super) fn gemv_t_many<const B: usize, const K: usize>(
     let Some(ys) = cut_chunks(dy, nc).filter(|_| nc <= MAX_CHUNKS) else {
         return false;
     };
+    if nc <= 16 {
+        groups::<B, K, 16>(&mut targets, dy, &ys, n);
+    } else {
+        groups::<B, K, MAX_CHUNKS>(&mut targets, dy, &ys, n);
+    }
+    true
+}
+
+/// [`gemv_t_many`] with the interleaved adjoints in a buffer of `CH` chunks (at least `n / 8`):
+/// sized to the shape, so that a short product does not clear a long buffer.
+#[inline(always)]
+fn groups<const B: usize, const K: usize, const CH: usize>(
+    targets: &mut [(&mut [&mut [f32]; B], &[f32]); K],
+    dy: &[&[f32]; B],
+    ys: &[&[[f32; LANES]]; B],
+    n: usize,
+) {
+    let nc = n / LANES;
     let mut b = 0;
     while b + GROUP <= B {
-        let mut inter = Lines([[[0.0f32; LANES]; GROUP]; MAX_CHUNKS]);
+        let mut inter = Lines([[[0.0f32; LANES]; GROUP]; CH]);
         let inter = &mut inter.0;
         for (k, ik) in inter.iter_mut().enumerate().take(nc) {
             for (g, v) in ik.iter_mut().enumerate() {
@@ -57,7 +75,7 @@ pub(super) fn gemv_t_many<const B: usize, const K: usize>(
         b += GROUP;
     }
     while b < B {
-        let mut inter = Lines([[[0.0f32; LANES]; 1]; MAX_CHUNKS]);
+        let mut inter = Lines([[[0.0f32; LANES]; 1]; CH]);
         let inter = &mut inter.0;
         for (ik, c) in inter.iter_mut().zip(ys[b]) {
             ik[0] = *c;
@@ -67,7 +85,6 @@ pub(super) fn gemv_t_many<const B: usize, const K: usize>(
         }
         b += 1;
     }
-    true
 }
 
 /// Rows of `w` two at a time against the adjoints `group` of `dy`, whose full chunks are
