@@ -11,11 +11,16 @@
 //! last good one and the optimiser state is cleared.
 
 use crate::dynamics::Dynamics;
+use crate::footprint::{Abi, Shape, floats, mul, record};
 use crate::nn::kernel::LOCK_STEP;
-use crate::nn::{Dense, DenseParams, ParamSet};
+use crate::nn::{Dense, DenseParams, ParamSet, dense_params_bytes};
 use crate::optim::{OptimError, Optimizer};
-use crate::robustness::{RobustnessError, TrajectoryBuffers, robustness, robustness_grad};
-use crate::rollout::{GateTape, Grads, Rollout, RolloutError, Start, Tape};
+use crate::robustness::{
+    RobustnessError, TrajectoryBuffers, robustness, robustness_grad, trajectory_buffers_bytes,
+};
+use crate::rollout::{
+    GateTape, Grads, Rollout, RolloutError, Start, Tape, gate_tape_bytes, tape_bytes,
+};
 use crate::stl::{Formula, Mode, SignalSet};
 use core::fmt;
 
@@ -133,6 +138,12 @@ impl<const NH: usize, const NU: usize> HeadState<NH, NU> {
     }
 }
 
+/// `size_of::<HeadState<NH, NU>>()` for `shape`'s `nh, nu`.
+pub const fn head_state_bytes(shape: &Shape) -> usize {
+    let p = dense_params_bytes(shape.nh, shape.nu);
+    record(&[mul(5, p), 4], 4)
+}
+
 impl<const NH: usize, const NU: usize> Default for HeadState<NH, NU> {
     fn default() -> Self {
         Self::new()
@@ -205,6 +216,20 @@ impl<
     pub fn tape(&mut self) -> &mut Tape<NX, NU, NH, T, N, S, L> {
         &mut self.tapes[0]
     }
+}
+
+/// `size_of::<AdaptBuffers<NX, NU, NH, T, N, NS, CAP, S, L, MT, G, W>>()` for `shape` (its
+/// `m` is not part of the buffers).
+pub const fn adapt_buffers_bytes(abi: Abi, shape: &Shape) -> usize {
+    record(
+        &[
+            mul(tape_bytes(abi, shape), shape.mt),
+            mul(gate_tape_bytes(abi, shape), shape.g),
+            floats(mul(shape.nx, shape.n)),
+            trajectory_buffers_bytes(shape),
+        ],
+        abi.usize_bytes,
+    )
 }
 
 impl<

@@ -15,14 +15,16 @@
 
 use crate::adapt::{
     AdaptBuffers, AdaptConfig, AdaptError, AdaptReport, Estimate, HeadState, adapt,
+    adapt_buffers_bytes, head_state_bytes,
 };
 use crate::dynamics::{Dynamics, StateError};
-use crate::nn::{Lstm, LstmState};
+use crate::footprint::{Abi, Shape, floats, mul, record};
+use crate::nn::{Lstm, LstmState, lstm_state_bytes};
 use crate::policy::Policy;
 use crate::rng::Rng;
 use crate::robustness::{RobustnessError, robustness};
 use crate::rollout::{GateTape, Rollout, Start};
-use crate::stl::{Formula, Mode, SignalSet};
+use crate::stl::{Formula, Mode, SignalSet, signal_set_bytes};
 use core::fmt;
 
 /// How controls are chosen.
@@ -152,6 +154,23 @@ impl<
 {
     const SHAPE_OK: () = assert!(N == T + 1 && T > 0 && M > 0, "need T > 0, N = T + 1, M > 0");
 
+    /// The const generics as values (for [`controller_state_bytes`]).
+    pub const SHAPE: Shape = Shape {
+        nx: NX,
+        nu: NU,
+        nh: NH,
+        t: T,
+        n: N,
+        m: M,
+        ns: NS,
+        cap: CAP,
+        s: S,
+        l: L,
+        mt: MT,
+        g: G,
+        w: W,
+    };
+
     /// A state that must be [`Controller::reset`] before use (usable in a `static`).
     pub const fn new() -> Self {
         let () = Self::SHAPE_OK;
@@ -193,6 +212,26 @@ impl<
     pub fn lstm_state(&self) -> &LstmState<NH> {
         &self.lstm
     }
+}
+
+/// `size_of::<ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>>()` for `shape`
+/// (see [`crate::footprint`]).
+pub const fn controller_state_bytes(abi: Abi, shape: &Shape) -> usize {
+    let lstm = lstm_state_bytes(shape.nh);
+    record(
+        &[
+            1,
+            abi.usize_bytes,
+            mul(2, lstm),
+            floats(mul(shape.nx, shape.n)),
+            signal_set_bytes(abi, shape.ns),
+            head_state_bytes(shape),
+            floats(mul(mul(shape.nu, shape.t), shape.m)),
+            size_of::<RngSlot>(),
+            adapt_buffers_bytes(abi, shape),
+        ],
+        abi.usize_bytes,
+    )
 }
 
 impl<

@@ -8,7 +8,7 @@
 //!
 //! Configuration (weights, spec) is read-only and separate from state (LSTM h/c, tape,
 //! optimiser moments, scratch), which the caller owns, so firmware can keep everything in
-//! `static`s.
+//! `static`s; [`footprint`] gives the byte size of each such type for shapes known at run time.
 //!
 //! # Example: fly a controller from a blob
 //!
@@ -17,9 +17,10 @@
 //! aligned, e.g. in flash); the caller owns the controller state.
 //!
 //! ```
-//! use tfstl::controller::{ControllerState, Strategy};
+//! use tfstl::controller::Strategy;
 //! use tfstl::dynamics::Dynamics;
 //! use tfstl::encoder::{MlpEncoder, MlpEncoderTape};
+//! use tfstl::model::ModelState;
 //! use tfstl::weights;
 //!
 //! #[repr(C, align(16))]
@@ -27,13 +28,20 @@
 //! static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!("../../tests/golden/tiny.tfw"));
 //!
 //! // Shapes are const generics checked against the blob's header: an MLP encoder over one
-//! // environment parameter (code 3), NH = 4, spec capacities 32 nodes / 4 signals / 4 terms.
-//! let model = weights::decode::<MlpEncoder<1, 3>, 4, 3, 32, 4, 4>(&BLOB.0)?.model;
+//! // environment parameter (code 3), hidden size 4, capacities for the spec.
+//! const NH: usize = 4;
+//! const CAP: usize = 32; // formula nodes
+//! const NS: usize = 4; // signals
+//! const NT: usize = 4; // signal-template terms
+//! let model = weights::decode::<MlpEncoder<1, 3>, NH, 3, CAP, NS, NT>(&BLOB.0)?.model;
 //! let ctl = model.controller(Strategy::TfStar(3));
 //!
-//! // T = 55 steps, N = 56 states, up to M = 4 disturbance samples. On a device this is a
-//! // `static` (its constructor is `const`).
-//! let mut state = Box::new(ControllerState::<4, 2, 4, 55, 56, 4, 4, 32>::new());
+//! // The caller's capacities: the blob's T = 55 steps (N = T + 1 states), up to M = 4
+//! // disturbance samples. On a device this is a `static` (its constructor is `const`).
+//! const T: usize = 55;
+//! const M: usize = 4;
+//! type State = ModelState<NH, T, { T + 1 }, M, NS, CAP>;
+//! let mut state = Box::new(State::new());
 //! let env = [5.0]; // x_cov: where the coverage disc is
 //! let mut x = [5.0, -3.0, 1.57, 0.5];
 //! let mut scratch = MlpEncoderTape::zeros();
@@ -63,6 +71,7 @@ pub mod adapt;
 pub mod controller;
 pub mod dynamics;
 pub mod encoder;
+pub mod footprint;
 pub mod model;
 pub mod nn;
 pub mod optim;

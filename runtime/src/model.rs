@@ -13,18 +13,68 @@ use crate::encoder::{
     Cnn, CnnParams, CnnScratch, InitState, InitStateParams, InitStateTape, MlpEncoder,
     MlpEncoderParams, MlpEncoderTape,
 };
+use crate::footprint::{Abi, record};
 use crate::nn::{
     DenseParams, LstmPack, LstmParams, LstmState, PackError, ParamSet, impl_param_set_composite,
 };
 use crate::optim::OptimError;
 use crate::policy::{Policy, PolicyError, Standardise};
-use crate::stl::{Formula, FormulaError, SignalError, SignalSet, SignalTemplate};
+use crate::stl::{
+    Formula, FormulaError, SignalError, SignalSet, SignalTemplate, formula_bytes,
+    signal_template_bytes,
+};
 use core::fmt;
 
 /// State dimension of the bicycle.
 pub const NX: usize = 4;
 /// Control dimension of the bicycle.
 pub const NU: usize = 2;
+
+/// The controller state of a bicycle [`Model`] (`NX` = 4, `NU` = 2): hidden size `NH`, `T`
+/// control steps (`N = T + 1` states), up to `M` disturbance samples, spec capacities `NS`
+/// signals and `CAP` formula nodes, and the adaptation buffers of [`ControllerState`] (by
+/// default one tape without checkpoints and no gate tape).
+pub type ModelState<
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const NS: usize,
+    const CAP: usize,
+    const S: usize = 0,
+    const L: usize = N,
+    const MT: usize = 1,
+    const G: usize = 0,
+    const W: usize = T,
+> = ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>;
+
+/// A [`ModelState`] whose tape keeps `S` checkpoints and one segment of `L` LSTM states
+/// (`S · L ≥ N`): the least RAM, for one more LSTM evaluation per backward step (the same bits;
+/// see [`crate::rollout::Tape`]). The firmware's choice.
+pub type CheckpointedState<
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const NS: usize,
+    const CAP: usize,
+    const S: usize,
+    const L: usize,
+> = ModelState<NH, T, N, M, NS, CAP, S, L>;
+
+/// A [`ModelState`] with `MT` tapes and as many gate tapes of every step: no forward pass is
+/// re-run for a gradient when `MT ≥ M`, and with `MT ≥` [`crate::nn::kernel::LOCK_STEP`] the
+/// samples run in lock step (the same bits; see [`crate::adapt::AdaptBuffers`]). The host's
+/// choice.
+pub type LockStepState<
+    const NH: usize,
+    const T: usize,
+    const N: usize,
+    const M: usize,
+    const NS: usize,
+    const CAP: usize,
+    const MT: usize,
+> = ModelState<NH, T, N, M, NS, CAP, 0, N, MT, MT, T>;
 
 /// An environment encoder: environment input → code of `NE` values.
 pub trait EnvEncoder<const NE: usize>: Copy {
@@ -118,6 +168,23 @@ pub struct ModelConfig<const CAP: usize, const NS: usize, const NT: usize> {
     pub signals: SignalTemplate<NS, NT>,
     /// Adaptation defaults.
     pub adapt: AdaptConfig,
+}
+
+/// `size_of::<ModelConfig<cap, ns, nt>>()`.
+pub const fn model_config_bytes(abi: Abi, cap: usize, ns: usize, nt: usize) -> usize {
+    record(
+        &[
+            size_of::<Bicycle>(),
+            size_of::<Standardise<NX>>(),
+            size_of::<Standardise<NU>>(),
+            2,
+            2,
+            formula_bytes(abi, cap),
+            signal_template_bytes(abi, ns, nt),
+            size_of::<AdaptConfig>(),
+        ],
+        abi.usize_bytes,
+    )
 }
 
 impl<const CAP: usize, const NS: usize, const NT: usize> ModelConfig<CAP, NS, NT> {

@@ -4,7 +4,10 @@
 //! The trajectory the spec judges is the observed history `x_0 ..= x_t` followed by the
 //! predicted states `x̂_1 ..= x̂_K` of a rollout from `x_t`.
 
-use crate::stl::{Formula, Mode, SignalError, SignalSet, Signals, StlError, StlScratch};
+use crate::footprint::{Shape, floats, mul, record};
+use crate::stl::{
+    Formula, Mode, SignalError, SignalSet, Signals, StlError, StlScratch, stl_scratch_bytes,
+};
 use core::fmt;
 
 /// Why a trajectory could not be judged.
@@ -85,6 +88,17 @@ impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize>
         }
         Ok(n)
     }
+}
+
+/// `size_of::<TrajectoryBuffers<NX, N, NS, CAP>>()` for `shape`'s `n, ns, cap`.
+pub const fn trajectory_buffers_bytes(shape: &Shape) -> usize {
+    record(
+        &[
+            floats(mul(mul(2, shape.n), shape.ns)),
+            stl_scratch_bytes(shape.cap, shape.n),
+        ],
+        4,
+    )
 }
 
 impl<const NX: usize, const N: usize, const NS: usize, const CAP: usize> Default

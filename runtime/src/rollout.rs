@@ -26,8 +26,9 @@
 //! controls and disturbances with the forward pass's code.
 
 use crate::dynamics::Dynamics;
+use crate::footprint::{Abi, Shape, floats, mul, record};
 use crate::nn::kernel::Lines;
-use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState};
+use crate::nn::{Dense, DenseParams, Gates, LstmParams, LstmState, lstm_state_bytes};
 use crate::policy::{HeadOut, Policy};
 use core::fmt;
 
@@ -181,6 +182,34 @@ impl<
     fn default() -> Self {
         Self::new()
     }
+}
+
+/// `size_of::<Tape<NX, NU, NH, T, N, S, L>>()` for `shape`'s `nx, nu, nh, t, n, s, l`.
+pub const fn tape_bytes(abi: Abi, shape: &Shape) -> usize {
+    let p = abi.usize_bytes;
+    let lstm = lstm_state_bytes(shape.nh);
+    record(
+        &[
+            p,
+            1,
+            floats(mul(shape.nx, shape.n)),
+            floats(mul(mul(2, shape.nu), shape.t)),
+            floats(mul(shape.nu, shape.t)),
+            mul(lstm, shape.s),
+            mul(lstm, shape.l),
+            p,
+        ],
+        p,
+    )
+}
+
+/// `size_of::<GateTape<NH, W>>()` for `shape`'s `nh, w`.
+pub const fn gate_tape_bytes(abi: Abi, shape: &Shape) -> usize {
+    let p = abi.usize_bytes;
+    record(
+        &[floats(mul(mul(4, shape.nh), shape.w)), mul(p, shape.w)],
+        p,
+    )
 }
 
 /// Gate activations of the last `W` LSTM steps, for the full tape mode (`16 · NH · W` bytes

@@ -90,6 +90,12 @@ impl<const C1: usize, const S1: usize, const SP: usize> CnnScratch<C1, S1, SP> {
     }
 }
 
+/// `size_of::<CnnScratch<c1, s1, sp>>()`.
+pub const fn cnn_scratch_bytes(c1: usize, s1: usize, sp: usize) -> usize {
+    use crate::footprint::{floats, mul};
+    floats(mul(c1, mul(s1, s1).saturating_add(mul(2, mul(sp, sp)))))
+}
+
 /// Input index for output index `o` and kernel tap `k`, or `None` in the zero padding.
 #[inline]
 fn tap(o: usize, k: usize, n: usize) -> Option<usize> {

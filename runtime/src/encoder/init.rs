@@ -137,6 +137,11 @@ pub struct InitStateTape<const NH: usize> {
     pub c: InitNetTape<NH>,
 }
 
+/// `size_of::<InitStateTape<nh>>()`.
+pub const fn init_state_tape_bytes(nh: usize) -> usize {
+    crate::footprint::floats(crate::footprint::mul(4, nh))
+}
+
 impl<const NH: usize> InitStateTape<NH> {
     /// All zeros.
     pub const fn zeros() -> Self {

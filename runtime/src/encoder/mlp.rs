@@ -32,6 +32,11 @@ impl<const NE: usize> MlpEncoderTape<NE> {
     }
 }
 
+/// `size_of::<MlpEncoderTape<ne>>()`.
+pub const fn mlp_encoder_tape_bytes(ne: usize) -> usize {
+    crate::footprint::floats(crate::footprint::mul(2, ne))
+}
+
 impl<const NP: usize, const NE: usize> MlpEncoder<'_, NP, NE> {
     /// Encodes the parameter vector `p`; the code is `tape.code`.
     pub fn forward(&self, p: &[f32; NP], tape: &mut MlpEncoderTape<NE>) {

@@ -11,6 +11,10 @@ mod mlp;
 
 pub use cnn::{
     BN_EPS, CONV_PAD, CONV_STRIDE, Cnn, CnnParams, CnnScratch, POOL, PaperCnn, PaperCnnScratch,
+    cnn_scratch_bytes,
 };
-pub use init::{InitNet, InitNetParams, InitNetTape, InitState, InitStateParams, InitStateTape};
-pub use mlp::{MlpEncoder, MlpEncoderParams, MlpEncoderTape};
+pub use init::{
+    InitNet, InitNetParams, InitNetTape, InitState, InitStateParams, InitStateTape,
+    init_state_tape_bytes,
+};
+pub use mlp::{MlpEncoder, MlpEncoderParams, MlpEncoderTape, mlp_encoder_tape_bytes};

@@ -50,6 +50,12 @@ pub struct DenseParams<const NI: usize, const NO: usize> {
     pub b: [f32; NO],
 }
 
+/// `size_of::<DenseParams<ni, no>>()`.
+pub const fn dense_params_bytes(ni: usize, no: usize) -> usize {
+    use crate::footprint::{floats, mul};
+    floats(mul(ni, no).saturating_add(no))
+}
+
 impl<const NI: usize, const NO: usize> DenseParams<NI, NO> {
     /// All zeros (usable in a `static`).
     pub const fn zeros() -> Self {

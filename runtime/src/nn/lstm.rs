@@ -53,6 +53,11 @@ impl<const NH: usize> LstmState<NH> {
     }
 }
 
+/// `size_of::<LstmState<nh>>()`.
+pub const fn lstm_state_bytes(nh: usize) -> usize {
+    crate::footprint::floats(crate::footprint::mul(2, nh))
+}
+
 /// A read-only LSTM cell `NI → NH`.
 ///
 /// Weights are input-major with the gate block as the inner dimensions:

@@ -29,10 +29,10 @@ pub mod kernel;
 mod lstm;
 mod params;
 
-pub use dense::{ConcatDense, ConcatDenseParams, Dense, DenseParams};
+pub use dense::{ConcatDense, ConcatDenseParams, Dense, DenseParams, dense_params_bytes};
 pub use lstm::{
     GATE_F, GATE_G, GATE_I, GATE_O, Gates, Lstm, LstmPack, LstmParams, LstmState, PackError,
-    PackRow, RecurrentTranspose, TransposeError, pack_rows,
+    PackRow, RecurrentTranspose, TransposeError, lstm_state_bytes, pack_rows,
 };
 pub use params::ParamSet;
 pub(crate) use params::impl_param_set_composite;

@@ -235,6 +235,12 @@ impl<const CAP: usize, const N: usize> StlScratch<CAP, N> {
     }
 }
 
+/// `size_of::<StlScratch<cap, n>>()`: `(2 · cap + 12) · n` floats.
+pub const fn stl_scratch_bytes(cap: usize, n: usize) -> usize {
+    use crate::footprint::{floats, mul};
+    floats(mul(mul(2, cap).saturating_add(SCRATCH_ROWS), n))
+}
+
 impl<const CAP: usize, const N: usize> Default for StlScratch<CAP, N> {
     fn default() -> Self {
         Self::new()

@@ -1,5 +1,6 @@
 //! STL formulas of fixed capacity, stored as a tree in postfix order.
 
+use crate::footprint::{Abi, heapless_vec, record};
 use core::fmt;
 use serde::{Deserialize, Serialize};
 
@@ -176,6 +177,13 @@ pub struct Formula<const CAP: usize> {
     nodes: heapless::Vec<Node, CAP>,
     // `used[i]`: node i is already some node's child.
     used: heapless::Vec<bool, CAP>,
+}
+
+/// `size_of::<Formula<cap>>()`.
+pub const fn formula_bytes(abi: Abi, cap: usize) -> usize {
+    let nodes = heapless_vec(abi, size_of::<Node>(), align_of::<Node>(), cap);
+    let used = heapless_vec(abi, 1, 1, cap);
+    record(&[nodes, used], abi.usize_bytes)
 }
 
 impl<const CAP: usize> Default for Formula<CAP> {

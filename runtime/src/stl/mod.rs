@@ -72,8 +72,9 @@ mod until;
 mod window;
 
 pub use eval::{
-    Mode, Signals, Step, StlError, StlScratch, Workspace, workspace_floats, workspace_indices,
+    Mode, Signals, Step, StlError, StlScratch, Workspace, stl_scratch_bytes, workspace_floats,
+    workspace_indices,
 };
-pub use formula::{Cmp, Formula, FormulaError, Interval, Node, NodeId};
-pub use signals::{MAX_STATE, NAME_LEN, SignalError, SignalMap, SignalSet};
-pub use template::{EnvTerm, MapField, SignalTemplate};
+pub use formula::{Cmp, Formula, FormulaError, Interval, Node, NodeId, formula_bytes};
+pub use signals::{MAX_STATE, NAME_LEN, SignalError, SignalMap, SignalSet, signal_set_bytes};
+pub use template::{EnvTerm, MapField, SignalTemplate, signal_template_bytes};

@@ -1,5 +1,6 @@
 //! Signal maps: from a state vector to the named signals that predicates read.
 
+use crate::footprint::{Abi, heapless_vec, record};
 use core::fmt;
 use serde::{Deserialize, Serialize};
 
@@ -222,6 +223,14 @@ fn box_distance(p: [f32; 2], lo: [f32; 2], hi: [f32; 2]) -> (f32, [f32; 2]) {
 pub struct SignalSet<const NS: usize> {
     names: heapless::Vec<heapless::String<NAME_LEN>, NS>,
     maps: heapless::Vec<SignalMap, NS>,
+}
+
+/// `size_of::<SignalSet<ns>>()`.
+pub const fn signal_set_bytes(abi: Abi, ns: usize) -> usize {
+    let name = heapless_vec(abi, 1, 1, NAME_LEN);
+    let names = heapless_vec(abi, name, abi.usize_bytes, ns);
+    let maps = heapless_vec(abi, size_of::<SignalMap>(), align_of::<SignalMap>(), ns);
+    record(&[names, maps], abi.usize_bytes)
 }
 
 impl<const NS: usize> SignalSet<NS> {

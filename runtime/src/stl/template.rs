@@ -5,7 +5,8 @@
 //! plus affine terms `field += coeff · env[i]`; [`SignalTemplate::instantiate`] produces the
 //! concrete [`SignalSet`] for one environment parameter vector.
 
-use super::signals::{SignalError, SignalMap, SignalSet};
+use super::signals::{SignalError, SignalMap, SignalSet, signal_set_bytes};
+use crate::footprint::{Abi, heapless_vec, record};
 use serde::{Deserialize, Serialize};
 
 /// A numeric parameter of a [`SignalMap`].
@@ -49,6 +50,12 @@ pub struct SignalTemplate<const NS: usize, const NT: usize> {
     pub base: SignalSet<NS>,
     /// How the environment moves them.
     pub terms: heapless::Vec<EnvTerm, NT>,
+}
+
+/// `size_of::<SignalTemplate<ns, nt>>()`.
+pub const fn signal_template_bytes(abi: Abi, ns: usize, nt: usize) -> usize {
+    let terms = heapless_vec(abi, size_of::<EnvTerm>(), align_of::<EnvTerm>(), nt);
+    record(&[signal_set_bytes(abi, ns), terms], abi.usize_bytes)
 }
 
 impl<const NS: usize, const NT: usize> SignalTemplate<NS, NT> {
