@@ -1,4 +1,5 @@
-//! The `.tfw` blob: round trip, golden bytes, and one rejection per check.
+//! The `.tfw` blob: round trip, the golden bytes that pin `docs/blob-format.md`, and one
+//! rejection per check.
 
 use tfstl::encoder::MlpEncoder;
 use tfstl::model::ConfigError;
@@ -71,9 +72,9 @@ fn golden_bytes() {
     let golden = std::fs::read(path).expect("golden/tiny.tfw (TFSTL_BLESS=1 writes it)");
     assert_eq!(
         bytes, golden,
-        "the blob layout changed: bump the version or re-bless"
+        "the blob layout changed: update docs/blob-format.md and bump the version, or re-bless"
     );
-    // The header fields at the offsets weights/README.md documents.
+    // The header fields at the offsets docs/blob-format.md documents.
     assert_eq!(&bytes[0..4], b"\x89TFW");
     assert_eq!(u16::from_le_bytes([bytes[4], bytes[5]]), 1);
     assert_eq!(u16::from_le_bytes([bytes[6], bytes[7]]), 48);

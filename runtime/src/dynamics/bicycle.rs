@@ -1,4 +1,4 @@
-//! The kinematic bicycle of the paper's case study (DESIGN §6), integrated exactly over one
+//! The kinematic bicycle of the paper's case study, integrated exactly over one
 //! step with the controls held constant.
 
 use super::{Dynamics, ParamError, StateError, clamp};

@@ -1,6 +1,8 @@
 //! Signal Temporal Logic: formulas, signal maps, robustness and its gradient.
 //!
-//! # Exact semantics (discrete time, DESIGN §4)
+//! # Exact semantics (discrete time)
+//!
+//! This is the reference; `docs/DESIGN.md#stl-semantics` summarises it for users.
 //!
 //! Signals have `N` samples `0..N−1`; `W(t) = [t + a, min(t + b, N − 1)]` is the window of an
 //! interval `[a, b]` at `t` (`b = inf` or an omitted interval runs to `N − 1`).

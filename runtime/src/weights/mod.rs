@@ -1,6 +1,6 @@
 //! The `.tfw` weights blob: one file carries everything a controller needs to run.
 //!
-//! Layout (the byte-level specification is `weights/README.md` in the repository):
+//! Layout (the byte-level specification is `docs/blob-format.md` in the repository):
 //!
 //! ```text
 //! 0   header  48 bytes, little-endian: magic \x89TFW, version, header length, shape key

@@ -1,5 +1,6 @@
-//! Brute-force f64 STL reference: direct enumeration of the definitions (DESIGN §4) and of the
-//! smooth expressions documented in `tfstl::stl`. Obviously correct, O(N²) and slow on purpose.
+//! Brute-force f64 STL reference: direct enumeration of the definitions and of the smooth
+//! expressions documented in `tfstl::stl` (summarised in `docs/DESIGN.md#stl-semantics`).
+//! Obviously correct, O(N²) and slow on purpose.
 #![allow(dead_code)]
 
 use tfstl::stl::{Cmp, Interval, Node};
