@@ -86,4 +86,22 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
   --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 1024 --ram-kib 192 --snapshot firmware/footprint-h128-full-gates.txt
 
+# ---- scale: the cluster path under Slurm itself ----
+# A single-node Slurm (Debian's slurm-wlm and munge, installed when missing) runs
+# scale/slurm/verify.sbatch: a 4-task array of `tfstl simulate --shard` and the dependent merge,
+# one shard failing once on purpose so the merge must be cancelled and `verify.sbatch resume`
+# must finish the run; the merged JSON must equal one unsharded `tfstl simulate`, timings aside.
+# Until tfstl has `merge`, the same Slurm path runs with the check's stand-in for the sharded
+# commands.
+step "scale: Slurm job array of simulate --shard + dependent merge on a local single-node Slurm"
+cargo build --release --locked -q -p tfstl-tools
+tfstl_bin="$(pwd)/${CARGO_TARGET_DIR:-target}/release/tfstl"
+case "${CARGO_TARGET_DIR:-}" in /*) tfstl_bin="$CARGO_TARGET_DIR/release/tfstl" ;; esac
+if "$tfstl_bin" merge --help >/dev/null 2>&1; then
+  timeout 1200 scale/slurm/ci-check.sh --tfstl "$tfstl_bin"
+else
+  echo "tfstl has no merge command yet: the Slurm path runs with the stand-in"
+  timeout 1200 scale/slurm/ci-check.sh --stand-in
+fi
+
 printf '\nci.sh: all green in %ss\n' "$(( $(date +%s) - start ))"
