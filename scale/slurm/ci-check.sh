@@ -96,8 +96,9 @@ trap 'exit 130' INT TERM
 
 if ! command -v jq >/dev/null 2>&1; then
   say "installing jq"
-  DEBIAN_FRONTEND=noninteractive timeout 600 apt-get install -y -qq --no-install-recommends jq \
-    >/dev/null || fail "apt-get install jq failed"
+  export DEBIAN_FRONTEND=noninteractive
+  apt_jq() { timeout 600 apt-get install -y -qq --no-install-recommends jq >/dev/null; }
+  apt_jq || { timeout 600 apt-get update -qq && apt_jq; } || fail "apt-get install jq failed"
 fi
 
 mkdir -p "$work/bin"
