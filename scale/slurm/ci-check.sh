@@ -269,11 +269,17 @@ grep -q "$shards of $shards shards done" <<<"$st" || fail "status disagrees: $st
 strip='walk(if type == "object" then del(.timing, .seconds, .threads, .plots, .shards) else . end)'
 unsharded() {
   (cd "$work" && "$real" simulate --weights "$repo/$WEIGHTS" --task "$TASK" --trials "$TRIALS" \
-    --seed "$1" --strategies "$STRATEGIES" --threads 1 --json) | jq -S "$strip"
+    --seed "$1" --strategies "$STRATEGIES" --threads 1 --json) >"$2.raw"
+  jq -S "$strip" "$2.raw" >"$2"
 }
 jq -S "$strip" "$OUT/merged.json" >"$work/merged.json"
-unsharded "$SEED" >"$work/unsharded.json"
-unsharded $((SEED + 1)) >"$work/other-seed.json"
+unsharded "$SEED" "$work/unsharded.json"
+unsharded $((SEED + 1)) "$work/other-seed.json"
+# jq reads numbers as doubles, and the per-trial disturbance seeds are 64-bit: compare their
+# digits as written, in order, too.
+seeds() { grep -oE '"seed": *[0-9]+' "$1" | tr -d ' '; }
+cmp -s <(seeds "$OUT/merged.json") <(seeds "$work/unsharded.json.raw") \
+  || fail "the seeds in the merged JSON differ from the unsharded run's (digit for digit)"
 if ! diff -q "$work/merged.json" "$work/unsharded.json" >/dev/null; then
   diff "$work/merged.json" "$work/unsharded.json" | head -n 40 >&2
   fail "merged result differs from the unsharded run"
