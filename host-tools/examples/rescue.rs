@@ -103,13 +103,25 @@ fn parse_adapt(s: &str, blob: &AdaptConfig) -> Result<Vec<(String, Adaptation)>,
                 Adaptation::None
             } else if let Some(n) = item.strip_prefix("paper") {
                 Adaptation::paper(blob, n.parse().map_err(|_| bad())?)
-            } else if let Some(n) = item.strip_prefix("ls") {
-                Adaptation::LineSearch(LineSearch::new(
-                    blob.samples,
-                    blob.mode,
-                    adam,
-                    n.parse().map_err(|_| bad())?,
-                ))
+            } else if let Some(rest) = item.strip_prefix("ls") {
+                // lsN[:S1/S2/S3][:tTARGET]
+                let mut parts = rest.split(':');
+                let n = parts.next().ok_or_else(bad)?.parse().map_err(|_| bad())?;
+                let mut l = LineSearch::new(blob.samples, blob.mode, adam, n);
+                for p in parts {
+                    if let Some(t) = p.strip_prefix('t') {
+                        l.target = t.parse().map_err(|_| bad())?;
+                    } else if let Some(b) = p.strip_prefix('s') {
+                        l.mode = Mode::Smooth {
+                            beta: b.parse().map_err(|_| bad())?,
+                        };
+                    } else {
+                        let v: Result<Vec<f32>, _> = p.split('/').map(str::parse).collect();
+                        let v = v.map_err(|_| bad())?;
+                        l.scales = v.try_into().map_err(|_| bad())?;
+                    }
+                }
+                Adaptation::LineSearch(l)
             } else if let Some(rest) = item.strip_prefix("adam") {
                 let (lr, n) = rest.split_once(':').ok_or_else(bad)?;
                 Adaptation::Runtime(AdaptConfig {
@@ -219,6 +231,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     .iter()
                     .map(|r| r[j].worst)
                     .fold((0, 0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+                let cpu = res.iter().map(|r| r[j].worst_cpu_ns).max().unwrap_or(0);
                 let failed: Vec<usize> = picked
                     .iter()
                     .zip(&res)
@@ -226,10 +239,11 @@ fn run(cli: Cli) -> Result<(), String> {
                     .map(|(t, _)| t.index)
                     .collect();
                 println!(
-                    "{name}: {ok} / {} succeed; worst step {} forward, {} backward rollouts; failed {:?}",
+                    "{name}: {ok} / {} succeed; worst step {} forward, {} backward rollouts, {:.3} ms thread CPU; failed {:?}",
                     picked.len(),
                     worst.0,
                     worst.1,
+                    cpu as f64 * 1e-6,
                     failed
                 );
             }
@@ -244,6 +258,7 @@ fn run(cli: Cli) -> Result<(), String> {
                         "rho": r.iter().map(|e| e.rho).collect::<Vec<_>>(),
                         "hash": r.iter().map(|e| format!("{:016x}", e.hash)).collect::<Vec<_>>(),
                         "worst": r.iter().map(|e| [e.worst.0, e.worst.1]).collect::<Vec<_>>(),
+                        "worst_cpu_ns": r.iter().map(|e| e.worst_cpu_ns).collect::<Vec<_>>(),
                     })).collect::<Vec<_>>(),
                 });
                 std::fs::write(&out, doc.to_string()).map_err(|e| e.to_string())?;

@@ -15,6 +15,7 @@ use crate::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
 use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HOST_TAPES, TfwFile, lstm_pack, packed};
+use cpu_time::ThreadTime;
 use rayon::prelude::*;
 use tfstl::adapt::{AdaptBuffers, AdaptConfig, Estimate, HeadState, adapt};
 use tfstl::dynamics::Dynamics;
@@ -115,6 +116,9 @@ pub struct EpisodeRun {
     pub trace: Vec<StepTrace>,
     /// The largest forward and backward counts of one step.
     pub worst: (u32, u32),
+    /// The largest thread CPU time of one step's adaptation call, in nanoseconds
+    /// (0 where the platform has no thread clock).
+    pub worst_cpu_ns: u64,
 }
 
 /// Runs every adaptation on every trial (in parallel over trials on the current rayon pool);
@@ -309,6 +313,7 @@ fn episode<E: EnvEncoder<NE>, const NH: usize, const NE: usize, const T: usize, 
     let mut tr = Vec::new();
     let mut adapted = 0;
     let mut worst = (0u32, 0u32);
+    let mut worst_cpu = 0u64;
     let mut x = trial.x0;
     states.push(x);
     for t in 0..T {
@@ -370,6 +375,7 @@ fn episode<E: EnvEncoder<NE>, const NH: usize, const NE: usize, const T: usize, 
                 }
                 st.saturated = sat as f32 / (steps * NU) as f32;
             }
+            let clock = ThreadTime::try_now().ok();
             match a {
                 Adaptation::None => {}
                 Adaptation::Runtime(cfg) => {
@@ -392,6 +398,10 @@ fn episode<E: EnvEncoder<NE>, const NH: usize, const NE: usize, const T: usize, 
                     st.backwards = r.backwards;
                 }
             }
+            let ns = clock
+                .and_then(|c| c.try_elapsed().ok())
+                .map_or(0, |d| d.as_nanos() as u64);
+            worst_cpu = worst_cpu.max(ns);
         }
         let cur = match a {
             Adaptation::LineSearch(_) => &ls_state.head,
@@ -424,5 +434,6 @@ fn episode<E: EnvEncoder<NE>, const NH: usize, const NE: usize, const T: usize, 
         hash: hash.finish(),
         trace: tr,
         worst,
+        worst_cpu_ns: worst_cpu,
     })
 }

@@ -3,7 +3,8 @@
 //! gradient's Adam step is tried at several multiples of its size, largest first, and the first
 //! that raises the estimate is kept; when none does, the head is left as it was and the
 //! control step ends. The estimate is deterministic within a control step (its disturbance
-//! samples are drawn once), so "raises" is exact for it.
+//! samples are drawn once), so "raises" is exact for it. Adaptation goes on while the
+//! estimate is below a small positive target ([`TARGET`]) rather than below 0.
 //!
 //! Written against the runtime's public parts only, with fixed-size state and no allocation,
 //! so it runs wherever the runtime's adaptation runs. Worst case per control step with `n`
@@ -20,6 +21,11 @@ use tfstl::stl::Mode;
 /// Step multiples tried per gradient.
 pub const SCALES: usize = 3;
 
+/// Default target of the estimate: adaptation goes on while E\[ρ\] is below it, a margin
+/// against the error of an estimate from few samples (the paper stops at 0, and an episode
+/// whose 4-sample estimate it had just lifted to +0.025 ended at ρ = −0.015).
+pub const TARGET: f32 = 0.05;
+
 /// The variant's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LineSearch {
@@ -33,10 +39,13 @@ pub struct LineSearch {
     pub scales: [f32; SCALES],
     /// Semantics of the estimate and its gradient.
     pub mode: Mode,
+    /// Adapt while E\[ρ\] is below this (the paper: 0).
+    pub target: f32,
 }
 
 impl LineSearch {
-    /// The variant with the blob's samples, semantics and Adam, multiples 64, 8, 1.
+    /// The variant with the blob's samples, semantics and Adam, multiples 64, 8, 1 and target
+    /// [`TARGET`].
     pub fn new(samples: u16, mode: Mode, adam: Adam, n: u8) -> LineSearch {
         LineSearch {
             samples,
@@ -44,6 +53,7 @@ impl LineSearch {
             adam,
             scales: [64.0, 8.0, 1.0],
             mode,
+            target: TARGET,
         }
     }
 }
@@ -103,7 +113,7 @@ pub struct LineSearchReport {
     pub backwards: u32,
 }
 
-/// Adapts `state.head` while E\[ρ\] < 0, at most `cfg.max_steps` gradients; `grad` is scratch.
+/// Adapts `state.head` while E\[ρ\] < `cfg.target`, at most `cfg.max_steps` gradients; `grad` is scratch.
 /// On an error the head is the last one whose estimate was finite.
 pub fn line_search<
     D: Dynamics<NX, NU>,
@@ -138,7 +148,7 @@ pub fn line_search<
     }
     let tensors = <DenseParams<NH, NU> as ParamSet>::TENSORS;
     let mut rho = rho0;
-    while rho < 0.0 && r.steps < cfg.max_steps {
+    while rho < cfg.target && r.steps < cfg.max_steps {
         grad.zero();
         est.value_and_grad(state.head.view(), buf, None, grad)?;
         r.forwards += m;
