@@ -19,7 +19,7 @@ use rescue::episode::{Adaptation, EpisodeRun};
 use rescue::variant::LineSearch;
 use serde_json::json;
 use simulate::{Trial, TrialSpec, sample_trials};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use task::Task;
 use tfstl::adapt::AdaptConfig;
 use tfstl::optim::{Adam, Optimizer};
@@ -69,6 +69,18 @@ enum Cmd {
         c: Common,
         #[arg(long)]
         trial: usize,
+    },
+    /// When a failing episode stopped being recoverable: the solver from the state after the
+    /// first `k` executed controls (held fixed), for several `k`.
+    Recover {
+        #[command(flatten)]
+        c: Common,
+        /// Trial indices (comma-separated).
+        #[arg(long)]
+        only: String,
+        /// Prefix lengths (comma-separated).
+        #[arg(long, default_value = "0,3,6,10,15,20,30")]
+        at: String,
     },
     /// Classify every failure: the strategies of a `tfstl simulate --json` file of the same
     /// trials and the given adaptations, with the solver run where all of them failed.
@@ -292,11 +304,12 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Cmd::Classify { c, simulated, out } => classify(&c, &simulated, &out),
+        Cmd::Recover { c, only, at } => recover(&c, &only, &at),
     }
 }
 
 /// The strategies of a `tfstl simulate --json` run: names and per trial ρ.
-fn read_simulated(p: &PathBuf) -> Result<(Vec<String>, Vec<Vec<f32>>), String> {
+fn read_simulated(p: &Path) -> Result<(Vec<String>, Vec<Vec<f32>>), String> {
     let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
     let results = v["results"].as_array().ok_or("no results")?;
@@ -323,7 +336,7 @@ fn read_simulated(p: &PathBuf) -> Result<(Vec<String>, Vec<Vec<f32>>), String> {
     Ok((names, rho))
 }
 
-fn classify(c: &Common, simulated: &PathBuf, out: &PathBuf) -> Result<(), String> {
+fn classify(c: &Common, simulated: &Path, out: &Path) -> Result<(), String> {
     let (sim_names, sim_rho) = read_simulated(simulated)?;
     let s = setup(c, sim_rho.len())?;
     let t0 = std::time::Instant::now();
@@ -387,5 +400,67 @@ fn classify(c: &Common, simulated: &PathBuf, out: &PathBuf) -> Result<(), String
         "missed": counts.iter().map(|k| (k.strategy.clone(), k.missed_trials.clone())).collect::<std::collections::BTreeMap<_, _>>(),
     });
     std::fs::write(out, doc.to_string()).map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+fn list(s: &str) -> Result<Vec<usize>, String> {
+    s.split(',')
+        .map(|v| v.trim().parse::<usize>().map_err(|e| format!("`{v}`: {e}")))
+        .collect()
+}
+
+fn recover(c: &Common, only: &str, at: &str) -> Result<(), String> {
+    let idx = list(only)?;
+    let ks = list(at)?;
+    let n = idx.iter().max().map_or(0, |m| m + 1);
+    let s = setup(c, n)?;
+    let picked: Vec<Trial> = idx.iter().map(|&i| s.trials[i].clone()).collect();
+    let res = s.run(&picked, false)?;
+    let opts = rescue::solve::SolveOptions {
+        random_starts: 4,
+        ..rescue::solve::SolveOptions::default()
+    };
+    let sig_of = |t: &Trial| rescue::solve::signals(&s.file.config, t.env.params());
+    let rows: Vec<String> = s.pool.install(|| {
+        use rayon::prelude::*;
+        picked
+            .par_iter()
+            .zip(&res)
+            .flat_map(|(t, r)| {
+                s.names
+                    .iter()
+                    .zip(r)
+                    .map(|(name, e)| (t, name.clone(), e))
+                    .collect::<Vec<_>>()
+            })
+            .map(|(t, name, e)| {
+                let sig = match sig_of(t) {
+                    Ok(v) => v,
+                    Err(err) => return format!("trial {}: {err}", t.index),
+                };
+                let mut line = format!("trial {} {name} (rho {:+.3}):", t.index, e.rho);
+                for &k in &ks {
+                    let k = k.min(e.controls.len());
+                    let p = rescue::solve::Problem {
+                        dynamics: &s.file.config.dynamics,
+                        formula: &s.file.config.formula,
+                        signals: &sig,
+                        x0: t.x0,
+                        w: &t.w,
+                        prefix: &e.controls[..k],
+                    };
+                    let starts = vec![e.controls[k..].to_vec(), vec![[0.0; 2]; t.w.len() - k]];
+                    match p.solve(&starts, &opts) {
+                        Ok(sol) => line += &format!("  k={k}: {:+.3}", sol.rho),
+                        Err(err) => line += &format!("  k={k}: {err}"),
+                    }
+                }
+                line
+            })
+            .collect()
+    });
+    for r in rows {
+        println!("{r}");
+    }
     Ok(())
 }
