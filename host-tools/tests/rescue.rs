@@ -109,7 +109,7 @@ fn the_line_search_rescues_a_feasible_episode_tf_star_3_loses() {
         &file.config,
         &task,
         &t,
-        &[paper.controls.clone()],
+        std::slice::from_ref(&paper.controls),
         &rescue::solve::SolveOptions::default(),
     )
     .unwrap();
