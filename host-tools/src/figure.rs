@@ -5,6 +5,7 @@
 //! Each drawing function draws into a caller's [`Area`], so a figure can combine several.
 
 use crate::demos::plot::{FAMILY, font_registered, outline, region_colour};
+use crate::stats::quantile;
 use crate::task::{Channel, Env, Task};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
@@ -221,16 +222,6 @@ fn value_range(groups: &[(String, Vec<f64>)], extra: &[f64]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-fn quantile(sorted: &[f64], p: f64) -> f64 {
-    let r = p * (sorted.len() - 1) as f64;
-    let (i, f) = (r.floor() as usize, r - r.floor());
-    if i + 1 < sorted.len() {
-        sorted[i] + f * (sorted[i + 1] - sorted[i])
-    } else {
-        sorted[i]
-    }
-}
-
 /// A chart with one x slot per label (slot `i` at `x = i`) and a value axis over `y`, mesh and
 /// labels drawn: the frame of [`boxplot`] and [`bars`].
 fn category_chart<'a, 'b>(
@@ -293,7 +284,8 @@ pub fn boxplot(
         s.sort_by(f64::total_cmp);
         let c = strategy_colour(name, i);
         let x = i as f64;
-        let (q1, q2, q3) = (quantile(&s, 0.25), quantile(&s, 0.5), quantile(&s, 0.75));
+        let q = |p: f64| quantile(&s, p).unwrap_or(0.0);
+        let (q1, q2, q3) = (q(0.25), q(0.5), q(0.75));
         let iqr = q3 - q1;
         let wlo = s
             .iter()

@@ -7,11 +7,14 @@
 //! fan_in = NE + 4; every LSTM tensor ~ U(−1/√NH, 1/√NH) (PyTorch's `nn.LSTM`); convolutions
 //! U(−1/√(C_in·K²), 1/√(C_in·K²)); BatchNorm weight 1, bias 0, running mean 0, variance 1.
 //! Values come from [`tfstl::rng::Rng`] seeded with the given seed, tensor by tensor in blob
-//! order, so a seed gives the same bytes everywhere.
+//! order, so a seed gives the same bytes everywhere. Training starts from the same rules
+//! ([`pytorch_default`]). The shapes are those of [`crate::registry`].
 
-use crate::coverage;
+use crate::registry::{CNN_C, CNN_C1, CNN_K, Encoder, ShapeVisitor, cnn_code, dispatch};
+use crate::task::coverage;
+use crate::tfw::{EncoderShape, ModelShape};
 use std::fmt;
-use tfstl::encoder::{CnnParams, InitStateParams, MlpEncoderParams};
+use tfstl::encoder::InitStateParams;
 use tfstl::model::{ModelParams, NX};
 use tfstl::nn::{DenseParams, LstmParams, ParamSet};
 use tfstl::rng::Rng;
@@ -27,29 +30,23 @@ pub enum EncoderChoice {
     Cnn,
 }
 
-/// Hidden sizes `tfstl init` can build (shapes are const generics).
-pub const HIDDEN_SIZES: [usize; 4] = [16, 32, 64, 128];
-/// Code sizes of the MLP encoder `tfstl init` can build; the CNN's code is always 64.
-pub const MLP_CODE_SIZES: [usize; 3] = [16, 32, 64];
 /// Default MLP code size: `x_cov` is one number, 16 features are plenty and keep the NH = 32
-/// blob small (≈ 43 KB).
+/// blob small.
 pub const DEFAULT_MLP_CODE: usize = 16;
-/// The paper CNN's code size (a 1 × 8 × 8 map).
-pub const CNN_CODE: usize = 64;
 /// The paper CNN's image side.
-pub const CNN_IMAGE: u16 = 480;
+pub const CNN_IMAGE: usize = 480;
 
 /// What to build.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct InitOptions {
     /// Task name (only `coverage` for now).
     pub task: String,
-    /// LSTM hidden size, one of [`HIDDEN_SIZES`].
+    /// LSTM hidden size.
     pub nh: usize,
     /// Encoder.
     pub encoder: EncoderChoice,
-    /// Code size for the MLP encoder (one of [`MLP_CODE_SIZES`]); must be 64 or `None` for
-    /// the CNN.
+    /// Code size for the MLP encoder (default [`DEFAULT_MLP_CODE`]); the CNN's follows from
+    /// its image side.
     pub ne: Option<usize>,
     /// Initialisation seed.
     pub seed: u64,
@@ -62,15 +59,8 @@ pub struct InitOptions {
 pub enum InitError {
     /// A task other than `coverage`.
     UnknownTask(String),
-    /// A hidden size this build has no instantiation for.
-    UnsupportedHidden(usize),
-    /// A code size this build has no instantiation for.
-    UnsupportedCode {
-        /// The encoder.
-        encoder: EncoderChoice,
-        /// The asked-for size.
-        ne: usize,
-    },
+    /// A shape the registry does not list ([`crate::registry`]).
+    Unsupported(String),
     /// Encoding failed.
     Blob(BlobError),
 }
@@ -79,19 +69,7 @@ impl fmt::Display for InitError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             InitError::UnknownTask(t) => write!(f, "unknown task `{t}` (known: coverage)"),
-            InitError::UnsupportedHidden(n) => {
-                write!(f, "hidden size {n} not supported (one of {HIDDEN_SIZES:?})")
-            }
-            InitError::UnsupportedCode {
-                encoder: EncoderChoice::Mlp,
-                ne,
-            } => write!(
-                f,
-                "MLP code size {ne} not supported (one of {MLP_CODE_SIZES:?})"
-            ),
-            InitError::UnsupportedCode { ne, .. } => {
-                write!(f, "the CNN's code size is {CNN_CODE}, not {ne}")
-            }
+            InitError::Unsupported(m) => f.write_str(m),
             InitError::Blob(e) => write!(f, "encoding the blob: {e}"),
         }
     }
@@ -128,17 +106,34 @@ pub fn rule(name: &str, weight: &[u32], nh: usize, ne: usize) -> Rule {
     }
 }
 
-/// Fills every tensor of `p` (names `names`, shapes `shapes`, in [`ParamSet`] order) by
-/// [`rule`], drawing from `rng` tensor by tensor.
-fn fill<P: ParamSet>(
-    p: &mut P,
-    names: &[&str],
-    shapes: &[Vec<u32>],
-    nh: usize,
-    ne: usize,
+/// Tensor names of a model with encoder weights `EP`, in [`ParamSet`] order.
+pub fn names<EP: EncoderLayout>() -> Vec<&'static str> {
+    let mut v = EP::names().to_vec();
+    v.extend_from_slice(&INIT);
+    v.extend_from_slice(&LSTM);
+    v.extend_from_slice(&HEAD);
+    v
+}
+
+/// Tensor shapes of a model with encoder weights `EP`, code `ne` and hidden size `nh`, in
+/// [`ParamSet`] order.
+pub fn shapes<EP: EncoderLayout>(ne: usize, nh: usize) -> Vec<Vec<u32>> {
+    let mut v: Vec<Vec<u32>> = EP::shapes().iter().map(|s| s.to_vec()).collect();
+    v.extend(init_shapes(ne, nh).iter().map(|s| s.to_vec()));
+    v.extend(lstm_shapes(nh).iter().map(|s| s.to_vec()));
+    v.extend(head_shapes(nh).iter().map(|s| s.to_vec()));
+    v
+}
+
+/// Fills every tensor of `p` by [`rule`], drawing from `rng` tensor by tensor in
+/// [`ParamSet`] order (`tfstl init` and the start of `tfstl train`).
+pub fn pytorch_default<EP: EncoderLayout, const NH: usize, const NE: usize>(
+    p: &mut ModelParams<EP, NH, NE>,
     rng: &mut Rng,
 ) {
-    for i in 0..P::TENSORS {
+    let names = names::<EP>();
+    let shapes = shapes::<EP>(NE, NH);
+    for i in 0..<ModelParams<EP, NH, NE> as ParamSet>::TENSORS {
         let layer = names[i].rsplit_once('.').map_or(names[i], |(l, _)| l);
         let weight = names
             .iter()
@@ -147,7 +142,7 @@ fn fill<P: ParamSet>(
                     .is_some_and(|s| s == ".w" || s == ".wa")
             })
             .map_or(&shapes[i][..], |j| &shapes[j][..]);
-        match rule(names[i], weight, nh, ne) {
+        match rule(names[i], weight, NH, NE) {
             Rule::Uniform(b) => {
                 for v in p.tensor_mut(i) {
                     *v = rng.uniform_in(-b, b);
@@ -156,18 +151,6 @@ fn fill<P: ParamSet>(
             Rule::Const(c) => p.tensor_mut(i).fill(c),
         }
     }
-}
-
-fn names_and_shapes<EP: EncoderLayout>(nh: usize, ne: usize) -> (Vec<&'static str>, Vec<Vec<u32>>) {
-    let mut names: Vec<&'static str> = EP::names().to_vec();
-    names.extend_from_slice(&INIT);
-    names.extend_from_slice(&LSTM);
-    names.extend_from_slice(&HEAD);
-    let mut shapes: Vec<Vec<u32>> = EP::shapes().iter().map(|s| s.to_vec()).collect();
-    shapes.extend(init_shapes(ne, nh).iter().map(|s| s.to_vec()));
-    shapes.extend(lstm_shapes(nh).iter().map(|s| s.to_vec()));
-    shapes.extend(head_shapes(nh).iter().map(|s| s.to_vec()));
-    (names, shapes)
 }
 
 /// PyTorch-default initialised parameters for hidden size `NH` and code size `NE`.
@@ -181,44 +164,54 @@ pub fn init_params<EP: EncoderLayout, const NH: usize, const NE: usize>(
         lstm: LstmParams::zeros(),
         head: DenseParams::zeros(),
     });
-    let (names, shapes) = names_and_shapes::<EP>(NH, NE);
-    let mut rng = Rng::new(seed);
-    fill(&mut *p, &names, &shapes, NH, NE, &mut rng);
+    pytorch_default(&mut *p, &mut Rng::new(seed));
     p
 }
 
-fn blob<EP: EncoderLayout, const NH: usize, const NE: usize>(
-    encoder: EP,
-    image: u16,
-    opts: &InitOptions,
-) -> Result<Vec<u8>, InitError> {
-    let params = init_params::<EP, NH, NE>(encoder, opts.seed);
-    let config = coverage::config();
-    let producer = format!("tfstl-tools {} init", env!("CARGO_PKG_VERSION"));
-    let note = format!(
-        "untrained: PyTorch-default initialisation, task {}, NH {NH}, NE {NE}",
-        opts.task
-    );
-    let prov = Provenance {
-        producer: &producer,
-        source: "pytorch-default-init",
-        seed: opts.seed,
-        created: &opts.created,
-        note: &note,
-    };
-    encode(&*params, &config, &prov, image).map_err(InitError::Blob)
+struct Build<'a>(&'a InitOptions);
+
+impl ShapeVisitor for Build<'_> {
+    type Output = Result<Vec<u8>, InitError>;
+
+    fn visit<E: Encoder<NE>, const NE: usize, const NH: usize>(self) -> Self::Output {
+        let opts = self.0;
+        let params = init_params::<E::Params, NH, NE>(E::zeros(), opts.seed);
+        let config = coverage::config();
+        let producer = format!("tfstl-tools {} init", env!("CARGO_PKG_VERSION"));
+        let note = format!(
+            "untrained: PyTorch-default initialisation, task {}, NH {NH}, NE {NE}",
+            opts.task
+        );
+        let prov = Provenance {
+            producer: &producer,
+            source: "pytorch-default-init",
+            seed: opts.seed,
+            created: &opts.created,
+            note: &note,
+        };
+        encode(&*params, &config, &prov, E::IMAGE).map_err(InitError::Blob)
+    }
 }
 
-macro_rules! dispatch_nh {
-    ($nh:expr, $f:ident :: <$ep:ty, _, $ne:literal>($($arg:expr),*)) => {
-        match $nh {
-            16 => $f::<$ep, 16, $ne>($($arg),*),
-            32 => $f::<$ep, 32, $ne>($($arg),*),
-            64 => $f::<$ep, 64, $ne>($($arg),*),
-            128 => $f::<$ep, 128, $ne>($($arg),*),
-            n => Err(InitError::UnsupportedHidden(n)),
-        }
+/// The model shape `opts` asks for.
+pub fn shape(opts: &InitOptions) -> ModelShape {
+    let encoder = match opts.encoder {
+        EncoderChoice::Mlp => EncoderShape::Mlp {
+            np: 1,
+            ne: opts.ne.unwrap_or(DEFAULT_MLP_CODE),
+        },
+        EncoderChoice::Cnn => EncoderShape::Cnn {
+            channels: CNN_C,
+            c1: CNN_C1,
+            k: CNN_K,
+            side: CNN_IMAGE,
+            ne: opts.ne.or(cnn_code(CNN_IMAGE)).unwrap_or(0),
+        },
     };
+    ModelShape {
+        nh: opts.nh,
+        encoder,
+    }
 }
 
 /// Builds the blob bytes for `opts`.
@@ -226,39 +219,7 @@ pub fn init_blob(opts: &InitOptions) -> Result<Vec<u8>, InitError> {
     if opts.task != "coverage" {
         return Err(InitError::UnknownTask(opts.task.clone()));
     }
-    if !HIDDEN_SIZES.contains(&opts.nh) {
-        return Err(InitError::UnsupportedHidden(opts.nh));
-    }
-    match opts.encoder {
-        EncoderChoice::Mlp => {
-            let e = MlpEncoderParams::zeros();
-            match opts.ne.unwrap_or(DEFAULT_MLP_CODE) {
-                16 => dispatch_nh!(opts.nh, blob::<MlpEncoderParams<1, 16>, _, 16>(e, 0, opts)),
-                32 => dispatch_nh!(
-                    opts.nh,
-                    blob::<MlpEncoderParams<1, 32>, _, 32>(MlpEncoderParams::zeros(), 0, opts)
-                ),
-                64 => dispatch_nh!(
-                    opts.nh,
-                    blob::<MlpEncoderParams<1, 64>, _, 64>(MlpEncoderParams::zeros(), 0, opts)
-                ),
-                ne => Err(InitError::UnsupportedCode {
-                    encoder: EncoderChoice::Mlp,
-                    ne,
-                }),
-            }
-        }
-        EncoderChoice::Cnn => match opts.ne.unwrap_or(CNN_CODE) {
-            CNN_CODE => dispatch_nh!(
-                opts.nh,
-                blob::<CnnParams<4, 4, 8>, _, 64>(CnnParams::zeros(), CNN_IMAGE, opts)
-            ),
-            ne => Err(InitError::UnsupportedCode {
-                encoder: EncoderChoice::Cnn,
-                ne,
-            }),
-        },
-    }
+    dispatch(&shape(opts), Build(opts)).map_err(|e| InitError::Unsupported(e.0))?
 }
 
 /// Today's UTC date as `YYYY-MM-DD` (from the system clock; `SOURCE_DATE_EPOCH` wins when

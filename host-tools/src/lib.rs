@@ -1,25 +1,35 @@
 //! Host tools for tfstl: the library behind the `tfstl` binary.
 //!
-//! Every command's logic lives in a module here; `main.rs` only parses arguments, calls into the
-//! library and turns errors into one line on stderr with exit status 2.
+//! - [`cli`]: one module per subcommand (its arguments and glue); `main.rs` only dispatches.
+//! - [`registry`]: the model shapes the host runs, and the one way every command reaches a
+//!   model; [`caps`]: the capacities and horizons of the host's types.
+//! - [`closed_loop`]: one episode of a decoded model (`simulate`, `rollout`, `verify-latency`).
+//! - Features: [`spec`], [`task`], [`demos`], [`train`], [`init`], [`convert`], [`tfw`],
+//!   [`inspect`], [`rollout`], [`simulate`], [`report`], [`latency`].
+//! - Shared helpers: [`stats`] (order statistics), [`table`] (text and Markdown tables),
+//!   [`figure`] (PNG figures and their style).
+//!
+//! Errors (bad input, unreadable files) are one line on stderr with exit status 2.
 
+pub mod caps;
+pub mod cli;
+pub mod closed_loop;
 pub mod convert;
-pub mod coverage;
 pub mod demos;
 pub mod figure;
 pub mod init;
 pub mod inspect;
 pub mod latency;
+pub mod registry;
 pub mod report;
-pub mod rollout_cmd;
-pub mod signal_csv;
+pub mod rollout;
 pub mod simulate;
 pub mod spec;
-pub mod spec_cmd;
-pub mod spec_eval;
+pub mod stats;
 pub mod table;
 pub mod task;
 pub mod tfw;
+pub mod train;
 
 /// How a command that ran to completion came out. Errors (bad input, unreadable files) are
 /// not outcomes: the binary reports them with exit status 2.
@@ -40,4 +50,3 @@ impl Outcome {
         }
     }
 }
-pub mod train;

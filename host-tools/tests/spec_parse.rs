@@ -2,8 +2,9 @@
 //! spec, and every error class with its position and message.
 
 use tfstl::stl::{Cmp, Formula, Interval, Node, NodeId};
+use tfstl_tools::caps::HOST_CAP;
 use tfstl_tools::spec::{
-    Found, HOST_CAP, NEST_LIMIT, SignalNames, SpecError, SpecErrorKind, parse, parse_host, print,
+    Found, NEST_LIMIT, SignalNames, SpecError, SpecErrorKind, parse, parse_host, print,
 };
 
 /// A fully parenthesised prefix rendering, obviously unambiguous: `(& (< x 1) (F[0,8] …))`.

@@ -3,7 +3,8 @@
 
 use proptest::prelude::*;
 use tfstl::stl::{Cmp, Formula, Interval, Node, NodeId};
-use tfstl_tools::spec::{HOST_CAP, SignalNames, parse_host, print};
+use tfstl_tools::caps::HOST_CAP;
+use tfstl_tools::spec::{SignalNames, parse_host, print};
 
 /// Signal names, including ones that look like keywords or `inf`.
 const NAMES: [&str; 7] = ["x", "V", "d_goal", "F1", "Gx", "_u", "inf"];

@@ -7,15 +7,16 @@ use tfstl::controller::Strategy;
 use tfstl::nn::ParamSet;
 use tfstl::rng::Rng;
 use tfstl_tools::demos;
+use tfstl_tools::init;
+use tfstl_tools::registry::{Encoder, Mlp};
 use tfstl_tools::task::{NU, Task};
-use tfstl_tools::train::arch::{Mlp, TrainEncoder};
 use tfstl_tools::train::batch::{EnvData, robustness_of};
 use tfstl_tools::train::config::AdaptSection;
 use tfstl_tools::train::eval::{episode_setup, evaluate, run_episode};
+use tfstl_tools::train::setup;
 use tfstl_tools::train::trainer::{Params, zeros};
-use tfstl_tools::train::{init, run};
 
-type E = Mlp<4>;
+type E = Mlp<1, 4>;
 const NH: usize = 8;
 const NE: usize = 4;
 const SEED: u64 = 99;
@@ -28,7 +29,7 @@ fn setup() -> (
     let task = Task::coverage();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/demos/coverage");
     let set = demos::load(&dir, &task).unwrap();
-    let config = run::model_config(&task, &set.stats, &AdaptSection::default()).unwrap();
+    let config = setup::model_config(&task, &set.stats, &AdaptSection::default()).unwrap();
     let mut p = zeros::<E, NH, NE>();
     init::pytorch_default(&mut *p, &mut Rng::new(4));
     (task, p, config)
@@ -80,7 +81,7 @@ fn strategies_meet_the_same_episodes_and_tf_star_adapts() {
 #[test]
 fn pytorch_default_init_respects_its_bounds() {
     let (_, p, _) = setup();
-    let names = init::names::<<E as TrainEncoder<NE>>::Params>();
+    let names = init::names::<<E as Encoder<NE>>::Params>();
     assert_eq!(names.len(), Params::<E, NH, NE>::TENSORS);
     for (i, name) in names.iter().enumerate() {
         let bound = if name.starts_with("lstm.") || name.starts_with("head.") {

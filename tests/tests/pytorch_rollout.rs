@@ -13,8 +13,8 @@ use tfstl::encoder::{PaperCnn, PaperCnnScratch};
 use tfstl::nn::LstmState;
 use tfstl::rollout::{GateTape, Rollout, Start, Tape};
 use tfstl::weights::{AlignedBlob, decode};
+use tfstl_tools::caps::{HOST_CAP, HOST_NS, HOST_NT};
 use tfstl_tools::convert::{ConvertOptions, InputFormat, convert};
-use tfstl_tools::tfw::{HOST_CAP, HOST_NS, HOST_NT};
 
 // Tolerance table (absolute; states are O(10), controls O(1)).
 /// Any state, control or applied control against the recorded float32 value.

@@ -155,12 +155,13 @@ mod batch {
     use tfstl::nn::ParamSet;
     use tfstl::rng::Rng;
     use tfstl_tools::demos;
+    use tfstl_tools::init;
+    use tfstl_tools::registry::{CnnEnc, Encoder};
     use tfstl_tools::task::{Env, Task};
-    use tfstl_tools::train::arch::{CnnEnc, TrainEncoder};
     use tfstl_tools::train::batch::{self, Buffers, EnvData, EnvJobs, Job, Weights};
     use tfstl_tools::train::config::AdaptSection;
+    use tfstl_tools::train::setup;
     use tfstl_tools::train::trainer::{Params, disturbance, zeros};
-    use tfstl_tools::train::{init, run};
 
     type E = CnnEnc<64, 17, 4, 2>;
     const NH: usize = 4;
@@ -173,7 +174,7 @@ mod batch {
     struct Case {
         task: Task,
         demos: demos::DemoSet,
-        envs: Vec<EnvData<<E as TrainEncoder<NE>>::Input>>,
+        envs: Vec<EnvData<<E as Encoder<NE>>::Input>>,
         jobs: Vec<Vec<Job>>,
     }
 
@@ -186,7 +187,7 @@ mod batch {
         let mut rng = Rng::new(11);
         let std = task.dynamics().disturbance_std;
         let data = |env: &Env| EnvData {
-            input: <E as TrainEncoder<NE>>::input(&task, env).unwrap(),
+            input: <E as Encoder<NE>>::input(&task, env).unwrap(),
             signals: task.signals(env).unwrap(),
         };
         let mut envs = Vec::new();
@@ -222,7 +223,8 @@ mod batch {
     }
 
     fn loss(p: &Params<E, NH, NE>, c: &Case, grad: &mut Params<E, NH, NE>) -> f64 {
-        let config = run::model_config(&c.task, &c.demos.stats, &AdaptSection::default()).unwrap();
+        let config =
+            setup::model_config(&c.task, &c.demos.stats, &AdaptSection::default()).unwrap();
         let envs: Vec<EnvJobs<'_, _>> = c
             .envs
             .iter()

@@ -1,13 +1,15 @@
 //! Owned tensors (our names, blob order) + configuration + provenance → blob bytes, through the
-//! runtime's typed [`tfstl::weights::encode`] at the model's const generics; the result is
-//! decoded again with [`tfstl::weights::decode`] before it is returned.
+//! runtime's typed [`tfstl::weights::encode`] at the model's const generics
+//! ([`crate::registry::dispatch`]); the result is decoded again with
+//! [`tfstl::weights::decode`] before it is returned.
 
-use crate::tfw::dispatch::{CNN_C, CNN_C1, CNN_K, ModelVisitor, dispatch};
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostConfig, ModelShape, Tensor, WeightsError};
-use tfstl::encoder::{Cnn, CnnParams, InitStateParams, MlpEncoder, MlpEncoderParams};
+use crate::caps::{HOST_CAP, HOST_NS, HOST_NT};
+use crate::registry::{Encoder, ShapeVisitor, dispatch};
+use crate::tfw::{HostConfig, ModelShape, Tensor, WeightsError};
+use tfstl::encoder::InitStateParams;
 use tfstl::model::ModelParams;
 use tfstl::nn::{DenseParams, LstmParams, ParamSet};
-use tfstl::weights::{AlignedBlob, EncoderLayout, Provenance, decode, encode};
+use tfstl::weights::{AlignedBlob, Provenance, decode, encode};
 
 struct Build<'a> {
     tensors: &'a [Tensor],
@@ -15,20 +17,17 @@ struct Build<'a> {
     provenance: Provenance<'a>,
 }
 
-impl Build<'_> {
-    fn run<EP: EncoderLayout, const NH: usize, const NE: usize>(
-        &self,
-        encoder: EP,
-        image: u16,
-        check: fn(&[u8]) -> Result<(), tfstl::weights::BlobError>,
-    ) -> Result<Vec<u8>, String> {
-        let mut p = Box::new(ModelParams::<EP, NH, NE> {
-            encoder,
+impl ShapeVisitor for Build<'_> {
+    type Output = Result<Vec<u8>, String>;
+
+    fn visit<E: Encoder<NE>, const NE: usize, const NH: usize>(self) -> Self::Output {
+        let mut p = Box::new(ModelParams::<E::Params, NH, NE> {
+            encoder: E::zeros(),
             init: InitStateParams::zeros(),
             lstm: LstmParams::zeros(),
             head: DenseParams::zeros(),
         });
-        let n = <ModelParams<EP, NH, NE> as ParamSet>::TENSORS;
+        let n = <ModelParams<E::Params, NH, NE> as ParamSet>::TENSORS;
         if self.tensors.len() != n {
             return Err(format!("{} tensors for a model of {n}", self.tensors.len()));
         }
@@ -44,59 +43,11 @@ impl Build<'_> {
             }
             dst.copy_from_slice(&t.data);
         }
-        let bytes = encode(&*p, self.config, &self.provenance, image).map_err(|e| e.to_string())?;
-        check(AlignedBlob::new(&bytes).bytes())
+        let bytes =
+            encode(&*p, self.config, &self.provenance, E::IMAGE).map_err(|e| e.to_string())?;
+        decode::<E::View<'_>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(AlignedBlob::new(&bytes).bytes())
             .map_err(|e| format!("written blob does not decode: {e}"))?;
         Ok(bytes)
-    }
-}
-
-fn check_mlp<const NP: usize, const NE: usize, const NH: usize>(
-    b: &[u8],
-) -> Result<(), tfstl::weights::BlobError> {
-    decode::<MlpEncoder<NP, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(b).map(|_| ())
-}
-
-fn check_cnn<
-    const S: usize,
-    const S1: usize,
-    const SP: usize,
-    const S2: usize,
-    const NE: usize,
-    const NH: usize,
->(
-    b: &[u8],
-) -> Result<(), tfstl::weights::BlobError> {
-    decode::<Cnn<CNN_C, S, CNN_C1, CNN_K, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(b)
-        .map(|_| ())
-}
-
-impl ModelVisitor for Build<'_> {
-    type Output = Result<Vec<u8>, String>;
-
-    fn mlp<const NP: usize, const NE: usize, const NH: usize>(self) -> Self::Output {
-        self.run::<MlpEncoderParams<NP, NE>, NH, NE>(
-            MlpEncoderParams::zeros(),
-            0,
-            check_mlp::<NP, NE, NH>,
-        )
-    }
-
-    fn cnn<
-        const S: usize,
-        const S1: usize,
-        const SP: usize,
-        const S2: usize,
-        const NE: usize,
-        const NH: usize,
-    >(
-        self,
-    ) -> Self::Output {
-        self.run::<CnnParams<CNN_C, CNN_C1, CNN_K>, NH, NE>(
-            CnnParams::zeros(),
-            S as u16,
-            check_cnn::<S, S1, SP, S2, NE, NH>,
-        )
     }
 }
 

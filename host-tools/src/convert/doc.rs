@@ -2,8 +2,9 @@
 //! and (without tensors) the `tfstl` metadata entry of safetensors files. See
 //! `weights/README.md` ("JSON layout").
 
+use crate::caps::{HOST_CAP, HOST_NS, HOST_NT};
 use crate::spec::{SignalNames, parse_host, print};
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostConfig, OwnedProvenance, Tensor};
+use crate::tfw::{HostConfig, OwnedProvenance, Tensor};
 use serde::{Deserialize, Serialize};
 use tfstl::adapt::AdaptConfig;
 use tfstl::dynamics::Bicycle;

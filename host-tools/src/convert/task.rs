@@ -1,8 +1,9 @@
 //! `--task NAME|FILE`: the task half of a model configuration (plant, horizon, spec, signals),
 //! from [`crate::task::Task`], and recognising the built-in task a blob was made for.
 
+use crate::caps::{HOST_CAP, HOST_NS, HOST_NT};
 use crate::task::{BUILT_IN, Task};
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HostConfig, WeightsError};
+use crate::tfw::{HostConfig, WeightsError};
 use tfstl::dynamics::Bicycle;
 use tfstl::stl::{Formula, SignalSet, SignalTemplate};
 

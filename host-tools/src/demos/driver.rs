@@ -25,15 +25,44 @@
 //! is drawn per trial ([`Style::sample`]). Nothing here guarantees success: the caller
 //! ([`super::generate`]) keeps a run only if it satisfies the spec and passed the avoid disc
 //! on the natural side ([`Scene::passed_side`]).
+//!
+//! Two versions of the route into the cover disc exist ([`DriverVersion`]): `v1` enters along
+//! the line it will leave by, `v2` (the default) along a blend of the arrival and exit lines,
+//! which fewer initial states botch. The shipped `weights/demos/coverage` was made by `v1`;
+//! each version's runs are reproducible from their seed, byte for byte.
 
 use super::path::{Path, Side, around, around_turning, dist, length, wrap};
 use crate::task::{DriverRoles, Env, NU, NX, Shape, Task};
 use tfstl::dynamics::Dynamics;
 use tfstl::rng::Rng;
 
+/// Which version of the scripted driver drives (recorded in `index.json` by its name).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DriverVersion {
+    /// Enters the cover disc along the line it will leave by; a speed margin of 0.5 m/s below
+    /// the cover speed. Made the shipped `weights/demos/coverage`.
+    V1,
+    /// Enters along a blend of the arrival and exit lines ([`Style::chord_blend`]) and runs on
+    /// past the aim point ([`Style::chord_ahead`]); the speed margin scales with the limit.
+    #[default]
+    V2,
+}
+
+impl DriverVersion {
+    /// The name written into `index.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DriverVersion::V1 => "tfstl scripted driver v1",
+            DriverVersion::V2 => "tfstl scripted driver v2",
+        }
+    }
+}
+
 /// One person's way of driving one trial.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Style {
+    /// The driver version these draws are for.
+    pub version: DriverVersion,
     /// Preferred speed towards the cover disc (m/s).
     pub v_cruise_in: f64,
     /// Preferred speed towards the goal (m/s).
@@ -75,9 +104,10 @@ pub struct Style {
     /// How far before the aim point the route enters along the line it leaves by (m).
     pub entry: f64,
     /// Direction of the line through the cover disc: 0 = the way the person arrives, 1 = the
-    /// way they leave towards the avoid disc.
+    /// way they leave towards the avoid disc (`v2`; `v1` draws none and enters along 1).
     pub chord_blend: f64,
-    /// How far past the aim point the line through the cover disc runs (m).
+    /// How far past the aim point the line through the cover disc runs (m; `v2`, `v1` draws
+    /// none).
     pub chord_ahead: f64,
     /// How deep inside the goal the person starts braking to a stop (m).
     pub goal_margin: f64,
@@ -99,8 +129,9 @@ fn offset(rng: &mut Rng, std: f64, max: f64) -> [f64; 2] {
 }
 
 impl Style {
-    /// Draws a trial's style (a fixed number of draws, in a fixed order).
-    pub fn sample(rng: &mut Rng) -> Style {
+    /// Draws a trial's style for driver `version` (a fixed number of draws, in a fixed order;
+    /// `v1` draws no chord).
+    pub fn sample(rng: &mut Rng, version: DriverVersion) -> Style {
         let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform() as f64;
         let v_cruise_in = u(1.5, 2.6);
         let v_cruise_out = u(1.4, 2.5);
@@ -122,12 +153,15 @@ impl Style {
         let turn_scale = u(1.02, 1.2);
         let entry = u(0.8, 1.5);
         let goal_margin = u(0.3, 0.45);
-        let chord_blend = u(0.3, 1.0);
-        let chord_ahead = u(0.3, 1.2);
+        let (chord_blend, chord_ahead) = match version {
+            DriverVersion::V1 => (1.0, 0.0),
+            DriverVersion::V2 => (u(0.3, 1.0), u(0.3, 1.2)),
+        };
         let delay = (u(0.0, 3.0) as usize).min(2);
         let aim = offset(rng, 0.3, 0.6);
         let stop = offset(rng, 0.15, 0.3);
         Style {
+            version,
             v_cruise_in,
             v_cruise_out,
             v_cover,
@@ -293,38 +327,64 @@ pub fn drive(
     let aim = [c_cov[0] + style.aim[0], c_cov[1] + style.aim[1]];
     let stop = [c_goal[0] + style.stop[0], c_goal[1] + style.stop[1]];
     // Below the spec's speed limit with a margin (0.5 m/s for coverage's 2 m/s).
-    let cover_speed = roles.cover_speed as f64 * 0.75_f64.max(1.0 - 0.5 / roles.cover_speed as f64);
-    let v_cover = style.v_cover.min(cover_speed);
+    let (cover_speed, v_cover) = match style.version {
+        DriverVersion::V1 => (roles.cover_speed as f64 - 0.5, style.v_cover),
+        DriverVersion::V2 => {
+            let limit =
+                roles.cover_speed as f64 * 0.75_f64.max(1.0 - 0.5 / roles.cover_speed as f64);
+            (limit, style.v_cover.min(limit))
+        }
+    };
     let dwell = roles.cover_samples + style.cover_extra;
     let alpha = style.tau.map(|t| 1.0 - libm::exp(-dt / t));
 
-    // The route: through the cover disc along a line between the way the person arrives and
-    // the way they will leave, then round the avoid disc to the stop point.
     let turn_r = car.min_turn_radius(hi[1] as f64) * style.turn_scale;
     let route_start = [x0[0] as f64, x0[1] as f64];
-    let unit = |a: [f64; 2], b: [f64; 2]| {
-        let l = dist(a, b).max(1e-9);
-        [(b[0] - a[0]) / l, (b[1] - a[1]) / l]
+    let (route, entry) = match style.version {
+        DriverVersion::V1 => {
+            // Into the cover disc along the line it will leave by, then round the avoid disc
+            // to the stop point.
+            let onward = around_turning(aim, stop, c_obs, r_obs + style.clearance, turn_r, side);
+            let exit = onward.get(1).copied().unwrap_or(stop);
+            let d_exit = dist(exit, aim).max(1e-9);
+            let back = style.entry.min(r_cov - style.cover_margin);
+            let entry = [
+                aim[0] - back * (exit[0] - aim[0]) / d_exit,
+                aim[1] - back * (exit[1] - aim[1]) / d_exit,
+            ];
+            let mut route = vec![route_start, entry];
+            route.extend(onward);
+            (route, entry)
+        }
+        DriverVersion::V2 => {
+            // Through the cover disc along a line between the way the person arrives and the
+            // way they will leave, then round the avoid disc to the stop point.
+            let unit = |a: [f64; 2], b: [f64; 2]| {
+                let l = dist(a, b).max(1e-9);
+                [(b[0] - a[0]) / l, (b[1] - a[1]) / l]
+            };
+            let leave = around_turning(aim, stop, c_obs, r_obs + style.clearance, turn_r, side);
+            let u_out = unit(aim, leave.get(1).copied().unwrap_or(stop));
+            let u_in = unit(route_start, aim);
+            let w = style.chord_blend;
+            let chord = unit(
+                [0.0, 0.0],
+                [
+                    w * u_out[0] + (1.0 - w) * u_in[0],
+                    w * u_out[1] + (1.0 - w) * u_in[1],
+                ],
+            );
+            let inner = r_cov - style.cover_margin;
+            let back = style.entry.min(inner);
+            let entry = [aim[0] - back * chord[0], aim[1] - back * chord[1]];
+            let ahead = style.chord_ahead.min(inner);
+            let out = [aim[0] + ahead * chord[0], aim[1] + ahead * chord[1]];
+            let onward = around_turning(out, stop, c_obs, r_obs + style.clearance, turn_r, side);
+            let mut route = vec![route_start, entry, aim];
+            route.extend(onward);
+            (route, entry)
+        }
     };
-    let leave = around_turning(aim, stop, c_obs, r_obs + style.clearance, turn_r, side);
-    let u_out = unit(aim, leave.get(1).copied().unwrap_or(stop));
-    let u_in = unit(route_start, aim);
-    let w = style.chord_blend;
-    let chord = unit(
-        [0.0, 0.0],
-        [
-            w * u_out[0] + (1.0 - w) * u_in[0],
-            w * u_out[1] + (1.0 - w) * u_in[1],
-        ],
-    );
-    let inner = r_cov - style.cover_margin;
-    let back = style.entry.min(inner);
-    let entry = [aim[0] - back * chord[0], aim[1] - back * chord[1]];
-    let ahead = style.chord_ahead.min(inner);
-    let out = [aim[0] + ahead * chord[0], aim[1] + ahead * chord[1]];
-    let onward = around_turning(out, stop, c_obs, r_obs + style.clearance, turn_r, side);
-    let mut route = vec![route_start, entry, aim];
-    route.extend(onward);
     let path = Path::new(route);
     // Where the route leaves the inner part of the cover disc the person still counts as in.
     let stay = (style.cover_margin - 0.2).max(0.15);

@@ -37,7 +37,6 @@
 //! generated runs, the original paths for imported ones) and the per-component mean and
 //! standard deviation of `[x, y, ψ, V, a, δ]` over all samples ([`Standardisation`]).
 
-pub mod cmd;
 pub mod csv;
 pub mod driver;
 pub mod index;
@@ -47,6 +46,7 @@ pub mod plot;
 use crate::task::{Env, NU, NX, Task, TaskError};
 use std::fmt;
 use std::path::Path;
+use tfstl::dynamics::Dynamics;
 use tfstl::rng::Rng;
 
 /// Names of the six standardised components: state `[x, y, ψ, V]` then control `[a, δ]`.
@@ -146,6 +146,8 @@ impl From<TaskError> for DemoError {
 /// How `generate` draws runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GenerateOptions {
+    /// The scripted driver's version.
+    pub driver: driver::DriverVersion,
     /// Number of demonstrations.
     pub count: usize,
     /// Seed: the same seed gives the same runs (and byte-identical files).
@@ -159,6 +161,7 @@ pub struct GenerateOptions {
 impl Default for GenerateOptions {
     fn default() -> Self {
         GenerateOptions {
+            driver: driver::DriverVersion::default(),
             count: 32,
             seed: 0,
             styles_per_start: 16,
@@ -219,7 +222,7 @@ pub fn generate(task: &Task, opts: &GenerateOptions) -> Result<Generated, DemoEr
                 x0 = task.sample_x0(&mut rng);
                 starts += 1;
             }
-            let style = driver::Style::sample(&mut rng);
+            let style = driver::Style::sample(&mut rng, opts.driver);
             let run = driver::drive(task, &roles, &env, x0, &style, &mut rng)
                 .map_err(|e| DemoError::Generate(e.0))?;
             let rho = task.robustness(&env, &run.states)?;
@@ -250,6 +253,22 @@ pub fn generate(task: &Task, opts: &GenerateOptions) -> Result<Generated, DemoEr
         out.starts.push(starts);
     }
     Ok(out)
+}
+
+/// Largest `|x_{t+1} − step(x_t, u_t)|` over a run (0 for generated runs).
+pub fn model_residual(task: &Task, d: &Demo) -> f32 {
+    let bike = task.dynamics();
+    let mut worst = 0.0f32;
+    for (t, u) in d.controls.iter().enumerate() {
+        let next = bike.step(&d.states[t], u);
+        for i in 0..NX {
+            let e = (next[i] - d.states[t + 1][i]).abs();
+            if e > worst || e.is_nan() {
+                worst = e;
+            }
+        }
+    }
+    worst
 }
 
 /// Mean and population standard deviation of `[x, y, ψ, V, a, δ]` over all samples.

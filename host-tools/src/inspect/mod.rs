@@ -4,13 +4,19 @@ mod describe;
 mod probe;
 
 use crate::spec::print;
-use crate::tfw::memory::{config_size, state_sizes};
+use crate::tfw::shape::cnn_sides;
 use crate::tfw::{EncoderShape, OwnedProvenance, TfwFile};
 use describe::{describe_map, describe_term};
 use serde::Serialize;
 use std::io::Write;
 use tfstl::adapt::AdaptConfig;
+use tfstl::controller::controller_state_bytes;
 use tfstl::dynamics::Bicycle;
+use tfstl::encoder::{cnn_scratch_bytes, init_state_tape_bytes, mlp_encoder_tape_bytes};
+use tfstl::footprint::{Abi, Shape};
+use tfstl::model::{NU, NX, model_config_bytes};
+use tfstl::robustness::trajectory_buffers_bytes;
+use tfstl::rollout::tape_bytes;
 
 /// A checksum and whether it matched.
 #[derive(Clone, Debug, Serialize)]
@@ -32,30 +38,51 @@ pub struct SignalInfo {
     pub map: String,
 }
 
-/// RAM a firmware needs for this blob.
+/// A controller state's size in one tape layout.
+#[derive(Clone, Debug, Serialize)]
+pub struct StateRam {
+    /// Tape checkpoints `S` (0: every LSTM state of a rollout is kept).
+    pub checkpoints: usize,
+    /// LSTM states per tape segment `L`.
+    pub segment: usize,
+    /// `ControllerState<4, 2, NH, T, T+1, M, NS, CAP, S, L>` (one tape, no gate tape).
+    pub controller_state: usize,
+    /// Of which the rollout tape.
+    pub tape: usize,
+    /// Of which the robustness buffers.
+    pub robustness_buffers: usize,
+    /// The state, the configuration and the reset scratch added up (nothing overlaid).
+    pub total: usize,
+}
+
+/// RAM a firmware needs for this blob: the runtime's buffers sized for a 32-bit target (the
+/// Cortex-M4F) at the blob's own capacities, from the runtime's `const fn` sizes. Static
+/// buffers only: the stack, the code and the firmware's other statics come on top.
 #[derive(Clone, Debug, Serialize)]
 pub struct Ram {
     /// Horizon `T` of the state types.
     pub horizon: usize,
     /// Disturbance samples `M` (`--samples`, default the blob's adaptation samples).
     pub samples: usize,
-    /// `size_of` of `ControllerState<4, 2, NH, T, T+1, M, NS, CAP>` with `NS`, `CAP` the
-    /// blob's signals and nodes.
-    pub controller_state: usize,
-    /// Of which the rollout tape.
-    pub tape: usize,
-    /// Of which the robustness buffers.
-    pub robustness_buffers: usize,
-    /// The decoded configuration (`ModelConfig`; the weights stay in flash).
+    /// Formula nodes `CAP` (the blob's).
+    pub nodes: usize,
+    /// Signals `NS` (the blob's).
+    pub signals: usize,
+    /// Signal-template terms `NT` (the blob's).
+    pub terms: usize,
+    /// With the full tape: every LSTM state of a rollout kept.
+    pub full_tape: StateRam,
+    /// With a checkpointed tape of `S` checkpoints of `L` states (`L = ⌈√(T+1)⌉`, the
+    /// firmware's layout): one more LSTM evaluation per backward step, the same bits.
+    pub checkpointed_tape: StateRam,
+    /// The decoded configuration (`ModelConfig<CAP, NS, NT>`; the weights stay in flash).
     pub model_config: usize,
     /// `InitStateTape<NH>`, used by `reset` only.
     pub init_tape: usize,
-    /// The encoder's scratch, used by `reset` only (`None`: shape not in this build).
-    pub encoder_scratch: Option<usize>,
+    /// The encoder's scratch, used by `reset` only.
+    pub encoder_scratch: usize,
     /// The CNN's input image as `u8` (0 for the MLP).
     pub image_u8: usize,
-    /// Everything above added up (nothing overlaid).
-    pub total: usize,
 }
 
 /// Flash a firmware needs for this blob.
@@ -148,17 +175,9 @@ pub fn report(f: &TfwFile, path: &str, samples: Option<usize>) -> Report {
     let stored_hcrc = u32::from_le_bytes([f.bytes[40], f.bytes[41], f.bytes[42], f.bytes[43]]);
     let hcrc = crate::tfw::crc32(&f.bytes[..40]);
     let m = samples.unwrap_or(c.adapt.samples as usize).max(1);
-    let t = c.horizon as usize;
+    let ram = ram(f, m);
     let nodes = c.formula.len();
     let ns = c.signals.base.len();
-    let st = state_sizes(f.shape.nh, t, m, nodes, ns);
-    let cfg = config_size(nodes, ns, c.signals.terms.len());
-    let p = probe::probe(f);
-    let image_u8 = match f.shape.encoder {
-        EncoderShape::Cnn { channels, side, .. } => channels * side * side,
-        EncoderShape::Mlp { .. } => 0,
-    };
-    let total = st.controller + cfg + st.init_tape + p.encoder_scratch.unwrap_or(0) + image_u8;
     let params: Vec<(String, usize)> = f
         .shape
         .param_counts()
@@ -222,19 +241,59 @@ pub fn report(f: &TfwFile, path: &str, samples: Option<usize>) -> Report {
             blob: f.bytes.len(),
             note: "plus the firmware's code (runtime, controller and adaptation), not included here: measure the built firmware's .text".into(),
         },
-        ram: Ram {
-            horizon: t,
-            samples: m,
-            controller_state: st.controller,
-            tape: st.tape,
-            robustness_buffers: st.robustness,
-            model_config: cfg,
-            init_tape: st.init_tape,
-            encoder_scratch: p.encoder_scratch,
-            image_u8,
-            total,
-        },
-        typed_decode: p.decode,
+        ram,
+        typed_decode: probe::probe(f),
+    }
+}
+
+/// The RAM figures of `f` with `m` disturbance samples.
+fn ram(f: &TfwFile, m: usize) -> Ram {
+    let c = &f.config;
+    let abi = Abi::BITS32;
+    let (t, nh) = (c.horizon as usize, f.shape.nh);
+    let (nodes, ns, nt) = (c.formula.len(), c.signals.base.len(), c.signals.terms.len());
+    let model_config = model_config_bytes(abi, nodes, ns, nt);
+    let init_tape = init_state_tape_bytes(nh);
+    let (encoder_scratch, image_u8) = match f.shape.encoder {
+        EncoderShape::Mlp { ne, .. } => (mlp_encoder_tape_bytes(ne), 0),
+        EncoderShape::Cnn {
+            channels,
+            c1,
+            k,
+            side,
+            ..
+        } => {
+            let (s1, sp) = cnn_sides(side, k).map_or((0, 0), |(s1, sp, _)| (s1, sp));
+            (cnn_scratch_bytes(c1, s1, sp), channels * side * side)
+        }
+    };
+    let rest = model_config + init_tape + encoder_scratch + image_u8;
+    let state = |shape: Shape| {
+        let controller_state = controller_state_bytes(abi, &shape);
+        StateRam {
+            checkpoints: shape.s,
+            segment: shape.l,
+            controller_state,
+            tape: tape_bytes(abi, &shape),
+            robustness_buffers: trajectory_buffers_bytes(&shape),
+            total: controller_state.saturating_add(rest),
+        }
+    };
+    let shape = Shape::new(NX, NU, nh, t, m, ns, nodes);
+    let segment = shape.n.isqrt() + usize::from(shape.n.isqrt().pow(2) < shape.n);
+    let checkpoints = shape.n.div_ceil(segment.max(1));
+    Ram {
+        horizon: t,
+        samples: m,
+        nodes,
+        signals: ns,
+        terms: nt,
+        full_tape: state(shape),
+        checkpointed_tape: state(shape.with_checkpoints(checkpoints, segment)),
+        model_config,
+        init_tape,
+        encoder_scratch,
+        image_u8,
     }
 }
 
@@ -353,22 +412,36 @@ pub fn write_text(r: &Report, out: &mut dyn Write) -> std::io::Result<()> {
     let m = &r.ram;
     writeln!(
         out,
-        "RAM           for T = {}, M = {} samples, CAP = {} nodes, NS = {} signals:",
-        m.horizon,
-        m.samples,
-        r.formula_nodes,
-        r.signals.len()
+        "RAM           the runtime's buffers on a 32-bit target (Cortex-M4F) for T = {}, M = {} samples, CAP = {} nodes, NS = {} signals, NT = {} terms; static buffers only (stack, code and other statics come on top), nothing overlaid:",
+        m.horizon, m.samples, m.nodes, m.signals, m.terms
     )?;
-    writeln!(out, "  controller state   {}", kib(m.controller_state))?;
-    writeln!(out, "    of which tape    {}", kib(m.tape))?;
-    writeln!(out, "    robustness bufs  {}", kib(m.robustness_buffers))?;
+    for (what, st) in [
+        (
+            "full tape (every LSTM state of a rollout kept, 1 tape, no gate tape)".to_owned(),
+            &m.full_tape,
+        ),
+        (
+            format!(
+                "checkpointed tape ({} checkpoints of {} LSTM states, the firmware's layout)",
+                m.checkpointed_tape.checkpoints, m.checkpointed_tape.segment
+            ),
+            &m.checkpointed_tape,
+        ),
+    ] {
+        writeln!(
+            out,
+            "  controller state, {what}: {}",
+            kib(st.controller_state)
+        )?;
+        writeln!(out, "    of which tape    {}", kib(st.tape))?;
+        writeln!(out, "    robustness bufs  {}", kib(st.robustness_buffers))?;
+    }
     writeln!(out, "  model config       {}", kib(m.model_config))?;
     writeln!(
         out,
         "  reset scratch      init tape {}, encoder {}{}",
         kib(m.init_tape),
-        m.encoder_scratch
-            .map_or("n/a (shape not in this build)".to_owned(), kib),
+        kib(m.encoder_scratch),
         if m.image_u8 > 0 {
             format!(", image (u8) {}", kib(m.image_u8))
         } else {
@@ -377,8 +450,9 @@ pub fn write_text(r: &Report, out: &mut dyn Write) -> std::io::Result<()> {
     )?;
     writeln!(
         out,
-        "  total              {} (nothing overlaid)",
-        kib(m.total)
+        "  total              full tape {}, checkpointed tape {}",
+        kib(m.full_tape.total),
+        kib(m.checkpointed_tape.total)
     )?;
     writeln!(out, "typed decode  {}", r.typed_decode)?;
     Ok(())

@@ -2,38 +2,32 @@
 //! threads pinned to at most `cores` cores, wall-clock time of every `Controller::step`.
 
 use super::{LatencyError, Percentiles};
+use crate::closed_loop::{Probe, Start, StrategyKind, WORKER_STACK, check_samples};
+use crate::registry::{
+    EncoderInput, HorizonVisitor, HostModel, HostView, ModelVisitor, with_horizon, with_model,
+};
 use crate::task::Task;
-use crate::tfw::{HOST_TAPES, lstm_pack, packed};
+use crate::tfw::{EncoderShape, TfwFile};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
-
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-use tfstl::controller::{ControllerState, Strategy};
-use tfstl::encoder::{MlpEncoder, MlpEncoderTape, PaperCnn, PaperCnnScratch};
-use tfstl::model::{EnvEncoder, Model, NU, NX};
+use tfstl::controller::Strategy;
+use tfstl::dynamics::Dynamics;
+use tfstl::model::{NU, NX};
 use tfstl::rng::Rng;
-use tfstl::weights::{AlignedBlob, BlobEncoder, Header, decode, encoder_kind};
-use tfstl_episodes::{Episode, Probe, StepInfo, StrategyName, run_episode};
-
-/// Formula capacity of the host's decoder.
-pub const CAP: usize = 32;
-/// Signal capacity.
-pub const NS: usize = 8;
-/// Template-term capacity.
-pub const NT: usize = 8;
-/// Largest `--samples`.
-pub const MAX_SAMPLES: usize = 16;
-const T: usize = 55;
-const N: usize = T + 1;
+use tfstl::weights::{AlignedBlob, Header};
+use tfstl_episodes::StrategyName;
 
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct HostOptions {
     /// The blob.
     pub weights: PathBuf,
+    /// The task the episodes' environments and initial states are drawn from.
+    pub task: String,
     /// Episodes per strategy.
     pub episodes: usize,
     /// Strategies.
@@ -80,6 +74,8 @@ pub struct HostReport {
     pub encoder: &'static str,
     /// Episodes per strategy.
     pub episodes: usize,
+    /// Steps per episode (the blob's horizon).
+    pub steps: usize,
     /// Cores the workers were pinned to.
     pub cores: Vec<usize>,
     /// Cores kept busy by `--load`.
@@ -102,13 +98,14 @@ impl HostReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "verify-latency host: {} (NH {}, NE {}, {}), {} episodes x {T} steps per strategy, \
+            "verify-latency host: {} (NH {}, NE {}, {}), {} episodes x {} steps per strategy, \
              workers pinned to cores {:?}, load on {:?}",
             self.weights,
             self.nh,
             self.ne,
             self.encoder,
             self.episodes,
+            self.steps,
             self.cores,
             self.load_cores
         );
@@ -154,122 +151,82 @@ pub fn read_blob(path: &Path) -> Result<(AlignedBlob, Header), LatencyError> {
     Ok((AlignedBlob::new(&bytes), header))
 }
 
-/// `n` random coverage episodes with strategy `s`: environments and initial states drawn as
-/// the task does (the same ones for every strategy, given the seed).
-pub fn random_episodes(n: usize, s: Strategy, samples: u16, seed: u64) -> Vec<Episode> {
-    let task = Task::coverage();
+/// One timed episode: what [`tfstl_episodes::run_episode`] runs on the firmware, drawn at
+/// random.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    /// Environment parameters.
+    pub env: Vec<f32>,
+    /// Initial state.
+    pub x0: [f32; NX],
+    /// Seed of the controller's disturbance samples.
+    pub seed: u64,
+    /// Seed of the plant's disturbance.
+    pub plant_seed: u64,
+}
+
+/// `n` random episodes of `task`: environments and initial states drawn as the task does, one
+/// stream for all (the same episodes for every strategy, given the seed).
+pub fn random_episodes(task: &Task, n: usize, seed: u64) -> Vec<Episode> {
     let mut rng = Rng::new(seed);
     (0..n)
         .map(|i| Episode {
-            x_cov: task
-                .sample_env(&mut rng)
-                .params()
-                .first()
-                .copied()
-                .unwrap_or(0.0),
+            env: task.sample_env(&mut rng).params().to_vec(),
             x0: task.sample_x0(&mut rng),
-            strategy: s,
-            samples,
             seed: seed.wrapping_add(1000 + i as u64),
             plant_seed: seed.wrapping_add(2000 + i as u64),
-            steps: T as u16,
         })
         .collect()
 }
 
+/// The plant disturbance of `steps` steps from `seed`: per step `σ ⊙ N(0, I)`, `a` then `δ`
+/// (the firmware's order).
+fn plant_noise(std: [f32; NU], seed: u64, steps: usize) -> Vec<[f32; NU]> {
+    let mut rng = Rng::new(seed);
+    (0..steps)
+        .map(|_| core::array::from_fn(|i| std[i] * rng.gaussian()))
+        .collect()
+}
+
+/// Wall-clock time of every step call, and how hard TF* adapted.
 struct Timer {
-    start: Instant,
+    start: Option<Instant>,
     ns: Vec<f64>,
     max_adapt: u8,
     full: usize,
     n: u8,
 }
 
-impl Probe for Timer {
-    fn before_step(&mut self, _: u16) {
-        self.start = Instant::now();
+impl Timer {
+    fn new(n: u8) -> Self {
+        Timer {
+            start: None,
+            ns: Vec::new(),
+            max_adapt: 0,
+            full: 0,
+            n,
+        }
     }
 
-    fn after_step(&mut self, info: &StepInfo) {
-        let dt = self.start.elapsed();
-        self.ns.push(dt.as_nanos() as f64);
-        let a = info.report.adapt.map_or(0, |a| a.steps);
-        self.max_adapt = self.max_adapt.max(a);
-        self.full += usize::from(self.n > 0 && a == self.n);
+    fn merge(&mut self, t: Timer) {
+        self.ns.extend(t.ns);
+        self.max_adapt = self.max_adapt.max(t.max_adapt);
+        self.full += t.full;
     }
 }
 
-type HostState<const NH: usize> =
-    ControllerState<NX, NU, NH, T, N, MAX_SAMPLES, NS, CAP, 0, N, HOST_TAPES, HOST_TAPES>;
-
-/// Runs `episodes` on `workers` threads pinned to `cores`; returns the step times in ns.
-fn run_all<E, const NH: usize, const NE: usize>(
-    model: &Model<'_, E, NH, NE, CAP, NS, NT>,
-    input: &(dyn Fn(&Episode) -> Box<E::Input> + Sync),
-    scratch: &(dyn Fn() -> Box<E::Scratch> + Sync),
-    episodes: &[Episode],
-    cores: &[core_affinity::CoreId],
-) -> Result<Timer, LatencyError>
-where
-    E: EnvEncoder<NE> + Sync,
-    E::Scratch: Send,
-{
-    let n = match episodes.first().map(|e| e.strategy) {
-        Some(Strategy::TfStar(n)) => n,
-        _ => 0,
-    };
-    let workers = cores.len().max(1).min(episodes.len().max(1));
-    let results = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..workers)
-            .map(|w| {
-                let core = cores.get(w).copied();
-                // Big stacks: controller states and CNN inputs are built before boxing.
-                std::thread::Builder::new()
-                    .stack_size(64 << 20)
-                    .spawn_scoped(s, move || {
-                        if let Some(c) = core {
-                            core_affinity::set_for_current(c);
-                        }
-                        let mut st: Box<HostState<NH>> = Box::new(ControllerState::new());
-                        let mut sc = scratch();
-                        let mut timer = Timer {
-                            start: Instant::now(),
-                            ns: Vec::new(),
-                            max_adapt: 0,
-                            full: 0,
-                            n,
-                        };
-                        for ep in episodes.iter().skip(w).step_by(workers) {
-                            let inp = input(ep);
-                            run_episode(model, ep, &inp, &mut sc, &mut st, &mut timer)
-                                .map_err(|e| e.to_string())?;
-                        }
-                        Ok::<Timer, String>(timer)
-                    })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| match h {
-                Ok(h) => h.join().unwrap_or_else(|_| Err("worker panicked".into())),
-                Err(e) => Err(format!("cannot start a worker thread: {e}")),
-            })
-            .collect::<Vec<_>>()
-    });
-    let mut all = Timer {
-        start: Instant::now(),
-        ns: Vec::new(),
-        max_adapt: 0,
-        full: 0,
-        n,
-    };
-    for r in results {
-        let t = r.map_err(|e| LatencyError::Weights(format!("episode failed: {e}")))?;
-        all.ns.extend(t.ns);
-        all.max_adapt = all.max_adapt.max(t.max_adapt);
-        all.full += t.full;
+impl Probe for Timer {
+    fn before_step(&mut self) {
+        self.start = Some(Instant::now());
     }
-    Ok(all)
+
+    fn after_step(&mut self, adapt_steps: u8, _: bool) {
+        if let Some(t) = self.start.take() {
+            self.ns.push(t.elapsed().as_nanos() as f64);
+        }
+        self.max_adapt = self.max_adapt.max(adapt_steps);
+        self.full += usize::from(self.n > 0 && adapt_steps == self.n);
+    }
 }
 
 fn spin(stop: &AtomicBool) {
@@ -282,141 +239,164 @@ fn spin(stop: &AtomicBool) {
     black_box(x);
 }
 
-fn measure<E, const NH: usize, const NE: usize>(
-    model: &Model<'_, E, NH, NE, CAP, NS, NT>,
-    input: &(dyn Fn(&Episode) -> Box<E::Input> + Sync),
-    scratch: &(dyn Fn() -> Box<E::Scratch> + Sync),
-    opts: &HostOptions,
-    report: &mut HostReport,
-) -> Result<(), LatencyError>
-where
-    E: EnvEncoder<NE> + Sync,
-    E::Scratch: Send,
+/// What every worker shares.
+struct Ctx<'a> {
+    opts: &'a HostOptions,
+    task: &'a Task,
+    encoder: EncoderShape,
+    workers: &'a [core_affinity::CoreId],
+    report: &'a mut HostReport,
+}
+
+struct Measure<'a>(Ctx<'a>);
+
+impl ModelVisitor for Measure<'_> {
+    type Output = Result<(), LatencyError>;
+
+    fn visit<V: HostView<NE>, const NE: usize, const NH: usize>(
+        self,
+        model: &HostModel<'_, V, NH, NE>,
+    ) -> Self::Output {
+        let h = model.config.horizon as usize;
+        with_horizon(h, Loop { model, ctx: self.0 }).map_err(|e| LatencyError::Weights(e.0))?
+    }
+}
+
+struct Loop<'m, 'a, 'c, V, const NH: usize, const NE: usize> {
+    model: &'m HostModel<'a, V, NH, NE>,
+    ctx: Ctx<'c>,
+}
+
+impl<V: HostView<NE>, const NH: usize, const NE: usize> HorizonVisitor
+    for Loop<'_, '_, '_, V, NH, NE>
 {
-    let ids = core_affinity::get_core_ids().unwrap_or_default();
-    let workers: Vec<_> = ids.iter().copied().take(opts.cores.max(1)).collect();
-    let rest: Vec<_> = ids.iter().copied().skip(workers.len()).collect();
-    report.cores = workers.iter().map(|c| c.id).collect();
-    if workers.is_empty() {
-        report
-            .notes
-            .push("could not read the CPU set: threads are not pinned".into());
-    }
-    let stop = AtomicBool::new(false);
-    let samples = opts.samples.unwrap_or(model.config.adapt.samples);
-    if samples == 0 || samples as usize > MAX_SAMPLES {
-        return Err(LatencyError::Usage(format!(
-            "--samples must be 1..={MAX_SAMPLES}, got {samples}"
-        )));
-    }
-    std::thread::scope(|s| {
-        if opts.load {
-            if rest.is_empty() {
-                report
-                    .notes
-                    .push("--load: no core left outside the workers' cores".into());
-            }
-            for c in &rest {
-                let c = *c;
-                let stop = &stop;
-                report.load_cores.push(c.id);
-                s.spawn(move || {
-                    core_affinity::set_for_current(c);
-                    spin(stop);
-                });
-            }
+    type Output = Result<(), LatencyError>;
+
+    fn run<const T: usize, const N: usize>(self) -> Self::Output {
+        let model = self.model;
+        let ctx = self.ctx;
+        let opts = ctx.opts;
+        let samples = opts.samples.unwrap_or(model.config.adapt.samples);
+        if samples == 0 {
+            return Err(LatencyError::Usage("--samples must be at least 1".into()));
         }
-        let out = (|| {
-            for &st in &opts.strategies {
-                let m = if matches!(st, Strategy::TfStar(_)) {
-                    samples
-                } else {
-                    0
-                };
-                let eps = random_episodes(opts.episodes, st, m.max(1), opts.seed);
-                let t = run_all(model, input, scratch, &eps, &workers)?;
-                let mut us: Vec<f64> = t.ns.iter().map(|ns| ns / 1e3).collect();
-                let Some(p) = Percentiles::of(&mut us) else {
-                    return Err(LatencyError::Usage(
-                        "no steps were run (--episodes 0?)".into(),
-                    ));
-                };
-                report.strategies.push(StrategyLatency {
-                    strategy: StrategyName(st).to_string(),
-                    samples: m,
-                    step_us: p,
-                    max_adapt: t.max_adapt,
-                    full_adapt_steps: t.full,
-                });
+        check_samples(samples).map_err(LatencyError::Usage)?;
+        ctx.report.steps = T;
+        let eps = random_episodes(ctx.task, opts.episodes, opts.seed);
+        let std = model.config.dynamics.disturbance_std();
+        let noise: Vec<Vec<[f32; NU]>> = eps
+            .iter()
+            .map(|e| plant_noise(std, e.plant_seed, T))
+            .collect();
+        let inputs: Vec<EncoderInput> = eps
+            .iter()
+            .map(|e| blank_or_params(&ctx.encoder, &e.env))
+            .collect();
+        for &st in &opts.strategies {
+            let m = if matches!(st, Strategy::TfStar(_)) {
+                samples
+            } else {
+                0
+            };
+            let n = match st {
+                Strategy::TfStar(n) => n,
+                _ => 0,
+            };
+            let workers = ctx.workers.len().max(1).min(eps.len().max(1));
+            let results: Vec<Result<Timer, String>> = std::thread::scope(|s| {
+                let handles: Vec<_> = (0..workers)
+                    .map(|w| {
+                        let core = ctx.workers.get(w).copied();
+                        let (eps, noise, inputs) = (&eps, &noise, &inputs);
+                        std::thread::Builder::new()
+                            .stack_size(WORKER_STACK)
+                            .spawn_scoped(s, move || {
+                                if let Some(c) = core {
+                                    core_affinity::set_for_current(c);
+                                }
+                                let mut timer = Timer::new(n);
+                                let mut scratch = V::scratch();
+                                for i in (w..eps.len()).step_by(workers) {
+                                    let ep = &eps[i];
+                                    let input = V::input(&inputs[i])?;
+                                    let start =
+                                        Start::new(model, &ep.env, &input, ep.x0, &mut scratch)
+                                            .map_err(|e| format!("reset: {e}"))?;
+                                    start.run::<T, N>(
+                                        StrategyKind::Runtime(st),
+                                        Some(m.max(1)),
+                                        &noise[i],
+                                        ep.seed,
+                                        &mut timer,
+                                    )?;
+                                }
+                                Ok(timer)
+                            })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| match h {
+                        Ok(h) => h.join().unwrap_or_else(|_| Err("worker panicked".into())),
+                        Err(e) => Err(format!("cannot start a worker thread: {e}")),
+                    })
+                    .collect()
+            });
+            let mut all = Timer::new(n);
+            for r in results {
+                all.merge(r.map_err(|e| LatencyError::Weights(format!("episode failed: {e}")))?);
             }
-            Ok(())
-        })();
-        stop.store(true, Ordering::Relaxed);
-        out
-    })?;
-    report.deadline_ms = opts
-        .deadline_s
-        .unwrap_or(f64::from(model.config.dynamics.dt))
-        * 1e3;
-    report.worst_ms = report
-        .strategies
-        .iter()
-        .map(|r| r.step_us.max / 1e3)
-        .fold(0.0, f64::max);
-    report.pass = report.worst_ms <= report.deadline_ms;
-    Ok(())
+            let mut us: Vec<f64> = all.ns.iter().map(|ns| ns / 1e3).collect();
+            let Some(p) = Percentiles::of(&mut us) else {
+                return Err(LatencyError::Usage(
+                    "no steps were run (--episodes 0?)".into(),
+                ));
+            };
+            ctx.report.strategies.push(StrategyLatency {
+                strategy: StrategyName(st).to_string(),
+                samples: m,
+                step_us: p,
+                max_adapt: all.max_adapt,
+                full_adapt_steps: all.full,
+            });
+        }
+        ctx.report.deadline_ms = opts
+            .deadline_s
+            .unwrap_or(f64::from(model.config.dynamics.dt))
+            * 1e3;
+        Ok(())
+    }
 }
 
-fn mlp<const NH: usize, const NE: usize>(
-    blob: &AlignedBlob,
-    opts: &HostOptions,
-    report: &mut HostReport,
-) -> Result<(), LatencyError> {
-    let model = decode_as::<MlpEncoder<'_, 1, NE>, NH, NE>(blob, &opts.weights)?;
-    let pack = lstm_pack(&model);
-    let model = packed(&model, &pack);
-    let input = |ep: &Episode| Box::new([ep.x_cov]);
-    let scratch = || Box::new(MlpEncoderTape::<NE>::zeros());
-    measure(&model, &input, &scratch, opts, report)
-}
-
-fn cnn<const NH: usize>(
-    blob: &AlignedBlob,
-    opts: &HostOptions,
-    report: &mut HostReport,
-) -> Result<(), LatencyError> {
-    let model = decode_as::<PaperCnn<'_>, NH, 64>(blob, &opts.weights)?;
-    let pack = lstm_pack(&model);
-    let model = packed(&model, &pack);
-    report.notes.push(
-        "CNN encoder: every episode resets with a blank (all-free) 4x480x480 image; the \
-         encoder runs in reset, outside the timed step"
-            .into(),
-    );
-    let input = |_: &Episode| -> Box<[[[f32; 480]; 480]; 4]> {
-        let v = vec![[[1.0f32; 480]; 480]; 4].into_boxed_slice();
-        v.try_into()
-            .unwrap_or_else(|_| unreachable!("four channels"))
-    };
-    let scratch = || Box::new(PaperCnnScratch::zeros());
-    measure(&model, &input, &scratch, opts, report)
+/// The encoder's input for an episode: the environment parameters for the MLP; for the CNN a
+/// blank image (every pixel free), since the encoder runs in reset, outside the timed step.
+fn blank_or_params(encoder: &EncoderShape, env: &[f32]) -> EncoderInput {
+    match *encoder {
+        EncoderShape::Mlp { .. } => EncoderInput::Params(env.to_vec()),
+        EncoderShape::Cnn { channels, side, .. } => EncoderInput::Image {
+            channels,
+            data: vec![1.0; channels * side * side],
+        },
+    }
 }
 
 /// Runs the host measurement.
 pub fn run(opts: &HostOptions) -> Result<HostReport, LatencyError> {
-    let (blob, header) = read_blob(&opts.weights)?;
+    let (_, header) = read_blob(&opts.weights)?;
     let k = header.key;
+    let file = TfwFile::read(&opts.weights).map_err(|e| LatencyError::Weights(e.0))?;
+    let task = Task::load(&opts.task).map_err(|e| LatencyError::Usage(format!("--task: {e}")))?;
     let mut report = HostReport {
         mode: "host",
         weights: opts.weights.display().to_string(),
         nh: k.nh,
         ne: k.code,
-        encoder: if k.encoder == encoder_kind::CNN {
-            "cnn"
-        } else {
-            "mlp"
+        encoder: match file.shape.encoder {
+            EncoderShape::Cnn { .. } => "cnn",
+            EncoderShape::Mlp { .. } => "mlp",
         },
         episodes: opts.episodes,
+        steps: file.config.horizon as usize,
         cores: Vec::new(),
         load_cores: Vec::new(),
         deadline_ms: 0.0,
@@ -428,47 +408,58 @@ pub fn run(opts: &HostOptions) -> Result<HostReport, LatencyError> {
     if opts.episodes == 0 {
         return Err(LatencyError::Usage("--episodes must be at least 1".into()));
     }
-    let unsupported = || {
-        LatencyError::Weights(format!(
-            "{}: no host build for NH {}, NE {}, encoder {} (supported: MLP with NH 16/32/64/128 \
-             and NE 16/32/64 over one environment parameter; the paper CNN with NH 128)",
-            opts.weights.display(),
-            k.nh,
-            k.code,
-            report.encoder
-        ))
-    };
-    match (k.encoder, k.env_in, k.nh, k.code) {
-        (encoder_kind::MLP, 1, nh, ne) => {
-            macro_rules! by_ne {
-                ($nh:literal) => {
-                    match ne {
-                        16 => mlp::<$nh, 16>(&blob, opts, &mut report),
-                        32 => mlp::<$nh, 32>(&blob, opts, &mut report),
-                        64 => mlp::<$nh, 64>(&blob, opts, &mut report),
-                        _ => Err(unsupported()),
-                    }
-                };
-            }
-            match nh {
-                16 => by_ne!(16),
-                32 => by_ne!(32),
-                64 => by_ne!(64),
-                128 => by_ne!(128),
-                _ => Err(unsupported()),
+    if let EncoderShape::Cnn { channels, side, .. } = file.shape.encoder {
+        report.notes.push(format!(
+            "CNN encoder: every episode resets with a blank (all-free) {channels}x{side}x{side} \
+             image; the encoder runs in reset, outside the timed step"
+        ));
+    }
+    let ids = core_affinity::get_core_ids().unwrap_or_default();
+    let workers: Vec<_> = ids.iter().copied().take(opts.cores.max(1)).collect();
+    let rest: Vec<_> = ids.iter().copied().skip(workers.len()).collect();
+    report.cores = workers.iter().map(|c| c.id).collect();
+    if workers.is_empty() {
+        report
+            .notes
+            .push("could not read the CPU set: threads are not pinned".into());
+    }
+    let stop = AtomicBool::new(false);
+    let mut load_cores = Vec::new();
+    if opts.load && rest.is_empty() {
+        report
+            .notes
+            .push("--load: no core left outside the workers' cores".into());
+    }
+    std::thread::scope(|s| {
+        if opts.load {
+            for c in &rest {
+                let c = *c;
+                let stop = &stop;
+                load_cores.push(c.id);
+                s.spawn(move || {
+                    core_affinity::set_for_current(c);
+                    spin(stop);
+                });
             }
         }
-        (encoder_kind::CNN, 4, 128, 64) if k.image == 480 => cnn::<128>(&blob, opts, &mut report),
-        _ => Err(unsupported()),
-    }?;
+        let ctx = Ctx {
+            opts,
+            task: &task,
+            encoder: file.shape.encoder,
+            workers: &workers,
+            report: &mut report,
+        };
+        let out = with_model(&file, Measure(ctx));
+        stop.store(true, Ordering::Relaxed);
+        out
+    })
+    .map_err(|e| LatencyError::Weights(format!("{}: {}", opts.weights.display(), e.0)))??;
+    report.load_cores = load_cores;
+    report.worst_ms = report
+        .strategies
+        .iter()
+        .map(|r| r.step_us.max / 1e3)
+        .fold(0.0, f64::max);
+    report.pass = report.worst_ms <= report.deadline_ms;
     Ok(report)
-}
-
-fn decode_as<'a, E: BlobEncoder<'a, NE>, const NH: usize, const NE: usize>(
-    blob: &'a AlignedBlob,
-    path: &Path,
-) -> Result<Model<'a, E, NH, NE, CAP, NS, NT>, LatencyError> {
-    decode::<E, NH, NE, CAP, NS, NT>(blob.bytes())
-        .map(|d| d.model)
-        .map_err(|e| LatencyError::Weights(format!("{}: {e}", path.display())))
 }

@@ -14,10 +14,10 @@ pub mod footprint;
 pub mod host;
 pub mod qemu;
 
-use serde::Serialize;
 use std::fmt;
 use tfstl::controller::Strategy;
 
+pub use crate::stats::Percentiles;
 pub use elf::{ElfError, Sections, sections};
 
 /// Why verify-latency could not run (exit status 2).
@@ -75,55 +75,9 @@ pub fn parse_strategies(s: &str) -> Result<Vec<Strategy>, LatencyError> {
     Ok(out)
 }
 
-/// Percentiles of a sample (nearest rank).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Percentiles {
-    /// Sample size.
-    pub n: usize,
-    /// Median.
-    pub p50: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// 99.9th percentile.
-    pub p999: f64,
-    /// Largest.
-    pub max: f64,
-}
-
-impl Percentiles {
-    /// Nearest-rank percentiles of `v` (sorted in place); `None` when empty.
-    pub fn of(v: &mut [f64]) -> Option<Self> {
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        let at = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
-        Some(Percentiles {
-            n: v.len(),
-            p50: at(0.5),
-            p99: at(0.99),
-            p999: at(0.999),
-            max: v[v.len() - 1],
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn nearest_rank() {
-        let mut v: Vec<f64> = (1..=1000).rev().map(f64::from).collect();
-        let p = Percentiles::of(&mut v).unwrap();
-        assert_eq!(
-            (p.n, p.p50, p.p99, p.p999, p.max),
-            (1000, 500.0, 990.0, 999.0, 1000.0)
-        );
-        assert_eq!(Percentiles::of(&mut []), None);
-        let p = Percentiles::of(&mut [3.0]).unwrap();
-        assert_eq!((p.p50, p.max), (3.0, 3.0));
-    }
 
     #[test]
     fn strategies() {

@@ -5,7 +5,7 @@
 use super::footprint::Footprint;
 use super::host::read_blob;
 use super::{LatencyError, Percentiles, sections};
-use crate::tfw::{lstm_pack, packed};
+use crate::registry::{lstm_pack, packed};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -6,9 +6,10 @@ use super::models::{
     self, AblationModel, AblationSpec, GAMMA_DEFAULT, GAMMAS, ROUNDS, ROUNDS_DEFAULT,
 };
 use super::{ReportError, ReportOptions, Section, Sizes, evaluate, link, num};
+use crate::closed_loop::StrategyKind;
 use crate::figure::{self, EndMark, Line, Panel};
-use crate::simulate::stats::{median, percentile};
-use crate::simulate::{StrategyKind, Trial, TrialResult, TrialSpec, sample_trials};
+use crate::simulate::{Trial, TrialResult, TrialSpec, sample_trials};
+use crate::stats::{median, quantile};
 use crate::table::{Align, Table};
 use crate::task::{Env, Shape, Task};
 use std::path::Path;
@@ -96,7 +97,7 @@ pub struct RhoStats {
     pub mean: f64,
     /// Median ρ.
     pub median: f64,
-    /// 10th percentile (nearest rank).
+    /// 10th percentile ([`crate::stats::quantile`]).
     pub p10: f64,
     /// Runs passing left / right of the obstacle / never level with it.
     pub sides: [usize; 3],
@@ -128,7 +129,7 @@ pub fn rho_stats(task: &Task, results: &[TrialResult]) -> RhoStats {
             rho.iter().sum::<f64>() / n as f64
         },
         median: median(&rho).unwrap_or(f64::NAN),
-        p10: percentile(&rho, 0.1).unwrap_or(f64::NAN),
+        p10: quantile(&rho, 0.1).unwrap_or(f64::NAN),
         sides,
     }
 }

@@ -16,7 +16,8 @@ pub mod models;
 pub mod ood;
 pub mod trials;
 
-use crate::simulate::{self, RunOptions, StrategyKind, Trial, TrialResult};
+use crate::closed_loop::StrategyKind;
+use crate::simulate::{self, RunOptions, Trial, TrialResult};
 use crate::task::Task;
 use crate::tfw::TfwFile;
 use std::io::Write;

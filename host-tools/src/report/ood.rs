@@ -3,9 +3,10 @@
 //! paper's figure shows one run per strategy), and the distribution over random initial states.
 
 use super::{ReportError, ReportOptions, Section, Sizes, evaluate, link, num};
+use crate::closed_loop::{ALL_STRATEGIES, StrategyKind};
 use crate::figure::{self, EndMark, Line, Panel};
 use crate::simulate::plot::rho_groups;
-use crate::simulate::{ALL_STRATEGIES, StrategyKind, TrialSpec, sample_trials, stats, x_cov_env};
+use crate::simulate::{TrialSpec, sample_trials, stats, x_cov_env};
 use crate::table::Table;
 use crate::task::Task;
 use std::path::Path;

@@ -3,10 +3,11 @@
 //! core to itself). The trials are `tfstl simulate`'s for the same seed.
 
 use super::{ReportError, ReportOptions, Section, Sizes, evaluate, link, num};
+use crate::closed_loop::{ALL_STRATEGIES, StrategyKind};
 use crate::figure;
 use crate::simulate::plot::{legend, panels, rho_groups, time_groups};
 use crate::simulate::stats::{self, ms};
-use crate::simulate::{ALL_STRATEGIES, StrategyKind, TrialSpec, sample_trials};
+use crate::simulate::{TrialSpec, sample_trials};
 use crate::table::Table;
 use crate::task::Task;
 use std::path::Path;

@@ -17,19 +17,18 @@
 //! paper's evaluation; `--weights weights/coverage-h32.tfw` runs the MCU-size one.
 
 pub mod baseline;
-mod closed_loop;
 pub mod lbfgs;
 pub mod plot;
 pub mod stats;
+mod trials;
 
 pub use stats::{StrategySummary, Timing, TimingSummary};
 
-use crate::rollout_cmd::parse_strategy;
+use crate::closed_loop::{ALL_STRATEGIES, StrategyKind};
 use crate::table::Table;
 use crate::task::{Env, Task};
 use crate::tfw::{TfwFile, WeightsError};
 use std::path::{Path, PathBuf};
-use tfstl::controller::Strategy;
 use tfstl::dynamics::Dynamics;
 use tfstl::model::{NU, NX};
 use tfstl::rng::Rng;
@@ -38,72 +37,6 @@ use tfstl::rng::Rng;
 pub const DEFAULT_WEIGHTS: &str = "weights/coverage-h128-cnn.tfw";
 /// Default number of trials (the paper's 100 random environments).
 pub const DEFAULT_TRIALS: usize = 100;
-
-/// A way of choosing controls: one of the runtime's strategies, or the shooting baseline.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StrategyKind {
-    /// Open-loop, TF or TF*-n through [`tfstl::controller::Controller`].
-    Runtime(Strategy),
-    /// The L-BFGS shooting method ([`baseline`]).
-    Baseline,
-}
-
-/// The paper's five strategies, in the order of its table.
-pub const ALL_STRATEGIES: [StrategyKind; 5] = [
-    StrategyKind::Runtime(Strategy::OpenLoop),
-    StrategyKind::Runtime(Strategy::Tf),
-    StrategyKind::Runtime(Strategy::TfStar(1)),
-    StrategyKind::Runtime(Strategy::TfStar(3)),
-    StrategyKind::Baseline,
-];
-
-impl StrategyKind {
-    /// `open-loop`, `tf`, `tfstarN` or `baseline`.
-    pub fn name(&self) -> String {
-        match self {
-            StrategyKind::Runtime(Strategy::OpenLoop) => "open-loop".into(),
-            StrategyKind::Runtime(Strategy::Tf) => "tf".into(),
-            StrategyKind::Runtime(Strategy::TfStar(n)) => format!("tfstar{n}"),
-            StrategyKind::Baseline => "baseline".into(),
-        }
-    }
-
-    /// The paper's label: open-loop, TF, TF*-1, TF*-3, baseline.
-    pub fn label(&self) -> String {
-        match self {
-            StrategyKind::Runtime(Strategy::OpenLoop) => "open-loop".into(),
-            StrategyKind::Runtime(Strategy::Tf) => "TF".into(),
-            StrategyKind::Runtime(Strategy::TfStar(n)) => format!("TF*-{n}"),
-            StrategyKind::Baseline => "baseline".into(),
-        }
-    }
-
-    /// Parses one name (see [`StrategyKind::name`]).
-    pub fn parse(s: &str) -> Result<StrategyKind, String> {
-        if s == "baseline" {
-            return Ok(StrategyKind::Baseline);
-        }
-        parse_strategy(s)
-            .map(StrategyKind::Runtime)
-            .map_err(|_| format!("unknown strategy `{s}` (open-loop, tf, tfstarN, baseline)"))
-    }
-
-    /// Parses a comma-separated list; duplicates and an empty list are errors.
-    pub fn parse_list(s: &str) -> Result<Vec<StrategyKind>, String> {
-        let mut out: Vec<StrategyKind> = Vec::new();
-        for item in s.split(',').map(str::trim) {
-            let k = StrategyKind::parse(item)?;
-            if out.contains(&k) {
-                return Err(format!("strategy `{item}` given twice"));
-            }
-            out.push(k);
-        }
-        if out.is_empty() {
-            return Err("no strategies given".into());
-        }
-        Ok(out)
-    }
-}
 
 /// Why a simulation could not run: one line.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -164,30 +97,33 @@ fn trial_rng(seed: u64, index: usize) -> Rng {
 /// that), the initial state, the disturbance `σ ⊙ N(0, I)` of each step (`a` then `δ`), and
 /// the controller seed.
 pub fn sample_trials(task: &Task, spec: &TrialSpec, steps: usize) -> Vec<Trial> {
-    let std = Dynamics::<NX, NU>::disturbance_std(&task.dynamics());
     (0..spec.trials)
-        .map(|index| {
-            let mut rng = trial_rng(spec.seed, index);
-            let drawn = task.sample_env(&mut rng);
-            let env = spec.env.clone().unwrap_or(drawn);
-            let x0 = task.sample_x0(&mut rng);
-            let w = (0..steps)
-                .map(|_| {
-                    let a = std[0] * rng.gaussian();
-                    let d = std[1] * rng.gaussian();
-                    if spec.disturbance { [a, d] } else { [0.0; NU] }
-                })
-                .collect();
-            let seed = (u64::from(rng.next_u32()) << 32) | u64::from(rng.next_u32());
-            Trial {
-                index,
-                env,
-                x0,
-                w,
-                seed,
-            }
-        })
+        .map(|index| sample_trial(task, spec, steps, index))
         .collect()
+}
+
+/// Trial `index` of [`sample_trials`] (each trial has its own random stream).
+pub fn sample_trial(task: &Task, spec: &TrialSpec, steps: usize, index: usize) -> Trial {
+    let std = Dynamics::<NX, NU>::disturbance_std(&task.dynamics());
+    let mut rng = trial_rng(spec.seed, index);
+    let drawn = task.sample_env(&mut rng);
+    let env = spec.env.clone().unwrap_or(drawn);
+    let x0 = task.sample_x0(&mut rng);
+    let w = (0..steps)
+        .map(|_| {
+            let a = std[0] * rng.gaussian();
+            let d = std[1] * rng.gaussian();
+            if spec.disturbance { [a, d] } else { [0.0; NU] }
+        })
+        .collect();
+    let seed = (u64::from(rng.next_u32()) << 32) | u64::from(rng.next_u32());
+    Trial {
+        index,
+        env,
+        x0,
+        w,
+        seed,
+    }
 }
 
 /// One strategy's episode of one trial.
@@ -239,7 +175,7 @@ pub fn run_trials(
     trials: &[Trial],
     opts: &RunOptions,
 ) -> Result<Vec<TrialResult>, SimError> {
-    closed_loop::run(file, task, trials, opts)
+    trials::run(file, task, trials, opts)
 }
 
 /// Everything `tfstl simulate` reads.

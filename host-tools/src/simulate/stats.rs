@@ -1,33 +1,8 @@
 //! Per-strategy statistics: success rate, robustness, per-step compute time.
 
 use super::{StrategyKind, TrialResult};
+use crate::stats::{median, quantile, sorted};
 use crate::table::Table;
-
-/// Percentile `p ∈ [0, 1]` of sorted values by the nearest-rank rule (`p = 0.5`: the lower
-/// median of an even count; `p = 1`: the maximum). `None` for no values.
-pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
-    if sorted.is_empty() {
-        return None;
-    }
-    let rank = (p * sorted.len() as f64).ceil() as usize;
-    Some(sorted[rank.clamp(1, sorted.len()) - 1])
-}
-
-/// The median (mean of the two middle values for an even count).
-pub fn median(sorted: &[f64]) -> Option<f64> {
-    let n = sorted.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(sorted[n / 2]),
-        _ => Some(0.5 * (sorted[n / 2 - 1] + sorted[n / 2])),
-    }
-}
-
-fn sorted(v: impl IntoIterator<Item = f64>) -> Vec<f64> {
-    let mut v: Vec<f64> = v.into_iter().collect();
-    v.sort_by(f64::total_cmp);
-    v
-}
 
 /// Step-time statistics in milliseconds.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -36,7 +11,7 @@ pub struct TimingSummary {
     pub steps: usize,
     /// Median.
     pub median_ms: f64,
-    /// 99th percentile (nearest rank).
+    /// 99th percentile.
     pub p99_ms: f64,
     /// Maximum.
     pub max_ms: f64,
@@ -59,7 +34,7 @@ pub fn timing(ns: &[u64]) -> TimingSummary {
     TimingSummary {
         steps: ms.len(),
         median_ms: median(&ms).unwrap_or(0.0),
-        p99_ms: percentile(&ms, 0.99).unwrap_or(0.0),
+        p99_ms: quantile(&ms, 0.99).unwrap_or(0.0),
         max_ms: ms.last().copied().unwrap_or(0.0),
         mean_ms: if ms.is_empty() {
             0.0
@@ -212,15 +187,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn percentiles_by_nearest_rank() {
-        let v: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(percentile(&v, 0.99), Some(99.0));
-        assert_eq!(percentile(&v, 1.0), Some(100.0));
-        assert_eq!(percentile(&v, 0.0), Some(1.0));
-        assert_eq!(percentile(&[], 0.5), None);
-        assert_eq!(median(&[1.0, 2.0, 10.0]), Some(2.0));
-        assert_eq!(median(&[1.0, 2.0, 3.0, 10.0]), Some(2.5));
+    fn timing_in_milliseconds() {
         let t = timing(&[1_000_000, 3_000_000, 2_000_000]);
-        assert_eq!((t.median_ms, t.max_ms, t.mean_ms), (2.0, 3.0, 2.0));
+        assert_eq!(
+            (t.steps, t.median_ms, t.max_ms, t.mean_ms),
+            (3, 2.0, 3.0, 2.0)
+        );
+        assert!((t.p99_ms - 2.98).abs() < 1e-9);
+        assert_eq!(timing(&[]).steps, 0);
     }
 }

@@ -21,7 +21,9 @@
 //! # Ok::<(), tfstl_tools::spec::SpecError>(())
 //! ```
 
+pub mod csv;
 mod error;
+pub mod eval;
 mod lex;
 mod names;
 mod parse;
@@ -34,10 +36,8 @@ pub use parse::{NEST_LIMIT, parse};
 pub use print::{interval_text, print, print_node, signal_name, threshold_text};
 pub use tree::{signals_read, subformula};
 
+use crate::caps::HOST_CAP;
 use tfstl::stl::Formula;
-
-/// Node capacity of formulas on the host (CLI, training, simulation).
-pub const HOST_CAP: usize = 256;
 
 /// A formula of [`HOST_CAP`] nodes.
 pub type HostFormula = Formula<HOST_CAP>;

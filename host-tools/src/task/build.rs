@@ -3,10 +3,8 @@
 
 use super::file::{RegionFile, SignalFile, TaskFile};
 use super::region::{Move, Region, Shape, parse_field};
-use super::{
-    Channel, DriverRoles, MAX_ENV, MAX_HORIZON, NX, TASK_CAP, TASK_NS, TASK_NT, Task, TaskError,
-    World,
-};
+use super::{Channel, DriverRoles, NX, Task, TaskError, World};
+use crate::caps::{TASK_CAP, TASK_ENV, TASK_MAX_HORIZON, TASK_NS, TASK_NT};
 use crate::spec::{SignalNames, parse};
 use tfstl::dynamics::Bicycle;
 use tfstl::stl::{EnvTerm, NAME_LEN, SignalSet, SignalTemplate};
@@ -72,10 +70,10 @@ pub(super) fn build(file: TaskFile, source: &str) -> Result<Task, TaskError> {
             ),
         ));
     }
-    if file.horizon == 0 || file.horizon > MAX_HORIZON {
+    if file.horizon == 0 || file.horizon > TASK_MAX_HORIZON {
         return Err(key(
             "horizon",
-            format!("{} outside 1..={MAX_HORIZON}", file.horizon),
+            format!("{} outside 1..={TASK_MAX_HORIZON}", file.horizon),
         ));
     }
 
@@ -98,10 +96,10 @@ pub(super) fn build(file: TaskFile, source: &str) -> Result<Task, TaskError> {
     // Environment.
     let e = &file.env;
     let np = e.names.len();
-    if np > MAX_ENV {
+    if np > TASK_ENV {
         return Err(key(
             "env.names",
-            format!("{np} parameters; at most {MAX_ENV}"),
+            format!("{np} parameters; at most {TASK_ENV}"),
         ));
     }
     for (i, n) in e.names.iter().enumerate() {

@@ -44,6 +44,7 @@
 //! ```
 
 mod build;
+pub mod coverage;
 mod error;
 pub mod file;
 mod region;
@@ -54,6 +55,7 @@ pub use file::TaskFile;
 pub use region::{Move, Region, Shape, field_name, parse_field};
 pub use render::{EnvImage, World, planes};
 
+use crate::caps::{TASK_CAP, TASK_NS, TASK_NT};
 use std::path::Path;
 use tfstl::dynamics::Bicycle;
 use tfstl::rng::Rng;
@@ -66,18 +68,6 @@ use tfstl::stl::{
 pub const NX: usize = 4;
 /// Control dimension: `[a, δ]`.
 pub const NU: usize = 2;
-/// Signal capacity of a task's [`SignalSet`] / [`SignalTemplate`] (the coverage task uses 4).
-pub const TASK_NS: usize = 8;
-/// Capacity of environment terms in a task's [`SignalTemplate`] (the coverage task uses 2).
-pub const TASK_NT: usize = 8;
-/// Node capacity of a task's [`Formula`] (the coverage spec has 15 nodes).
-pub const TASK_CAP: usize = 32;
-/// Largest horizon a task file may ask for.
-pub const MAX_HORIZON: u32 = 10_000;
-/// Largest number of environment parameters.
-pub const MAX_ENV: usize = 8;
-/// The coverage task's horizon `T` (56 states).
-pub const COVERAGE_HORIZON: usize = 55;
 
 /// The coverage task file, as shipped in `tasks/coverage.toml`.
 pub const COVERAGE_TOML: &str = include_str!("../../../tasks/coverage.toml");

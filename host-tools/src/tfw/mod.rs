@@ -1,87 +1,16 @@
 //! Reading `.tfw` blobs on the host without knowing their shapes at compile time: every check
 //! of [`tfstl::weights::decode`], done dynamically (so `inspect` and `export` work for any
-//! shape), plus the typed decode for the shapes this build supports ([`dispatch`]).
+//! shape). The typed decode, for the shapes this build runs, is [`crate::registry`]'s.
 
-pub mod dispatch;
-pub mod memory;
 pub mod shape;
 
 pub use shape::{EncoderShape, ModelShape, TensorSpec};
 
+use crate::caps::{HOST_CAP, HOST_NS, HOST_NT};
 use std::fmt;
 use std::path::Path;
-use tfstl::model::{EnvEncoder, Model, ModelConfig};
-use tfstl::nn::{PackRow, pack_rows};
+use tfstl::model::ModelConfig;
 use tfstl::weights::{Body, HEADER_LEN, Header, Provenance};
-
-/// Formula node capacity of blobs on the host.
-pub const HOST_CAP: usize = crate::spec::HOST_CAP;
-/// Signal capacity of blobs on the host.
-pub const HOST_NS: usize = 16;
-/// Signal-template term capacity of blobs on the host.
-pub const HOST_NT: usize = 16;
-/// Rollout tapes, each with a gate tape, in the host's controller states: adaptation with up
-/// to this many samples runs no forward pass for a gradient and recomputes no LSTM gates
-/// (`tfstl::adapt::AdaptBuffers`; the bits are the firmware's, which keeps one tape).
-pub const HOST_TAPES: usize = 16;
-
-/// The controller state the host's commands step blobs with: horizon `T`, `N = T + 1`, up to
-/// `M` samples, the host capacities and [`HOST_TAPES`] tapes.
-pub type HostState<const NH: usize, const T: usize, const N: usize, const M: usize> =
-    tfstl::controller::ControllerState<
-        { crate::task::NX },
-        { crate::task::NU },
-        NH,
-        T,
-        N,
-        M,
-        HOST_NS,
-        HOST_CAP,
-        0,
-        N,
-        HOST_TAPES,
-        HOST_TAPES,
-    >;
-
-/// A packed copy of `model`'s LSTM weights ([`tfstl::nn::LstmPack`]) for the host's forward
-/// products, or `None` for a cell whose `4·NH` gate pre-activations are not whole blocks of
-/// [`tfstl::nn::kernel::PACK`].
-pub fn lstm_pack<
-    E,
-    const NH: usize,
-    const NE: usize,
-    const CAP: usize,
-    const NS: usize,
-    const NT: usize,
->(
-    model: &Model<'_, E, NH, NE, CAP, NS, NT>,
-) -> Option<Vec<PackRow>> {
-    let mut rows = vec![PackRow::ZERO; pack_rows(crate::task::NX, NH)];
-    model.policy.lstm.pack_into(&mut rows).ok().map(|()| rows)
-}
-
-/// `model` reading its LSTM from `pack` ([`lstm_pack`]) if there is one: the same bits, the
-/// host's forward products faster (rollout + ρ at NH = 128 on Zen 3: M = 1 283 → 213 µs).
-pub fn packed<
-    'a,
-    E: EnvEncoder<NE>,
-    const NH: usize,
-    const NE: usize,
-    const CAP: usize,
-    const NS: usize,
-    const NT: usize,
->(
-    model: &Model<'a, E, NH, NE, CAP, NS, NT>,
-    pack: &'a Option<Vec<PackRow>>,
-) -> Model<'a, E, NH, NE, CAP, NS, NT> {
-    match pack {
-        Some(rows) => model
-            .clone()
-            .with_lstm_pack(rows)
-            .unwrap_or_else(|_| model.clone()),
-        None => model.clone(),
-    }
-}
 
 /// A model configuration at the host capacities.
 pub type HostConfig = ModelConfig<HOST_CAP, HOST_NS, HOST_NT>;

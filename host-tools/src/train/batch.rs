@@ -14,10 +14,10 @@
 //! the same bits on one thread or sixteen.
 
 use super::TrainError;
-use super::arch::TrainEncoder;
 use super::objective::{Core, CoreGrads, Execution, ObjectiveError, Scratch, StlSample};
+use crate::caps::{TASK_CAP, TASK_NS, TASK_NT};
 use crate::demos::Demo;
-use crate::task::{TASK_CAP, TASK_NS, TASK_NT};
+use crate::registry::Encoder;
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 use tfstl::model::{ModelConfig, ModelParams, NU, NX};
@@ -26,8 +26,8 @@ use tfstl::robustness::{TrajectoryBuffers, robustness};
 use tfstl::rollout::{GateTape, Rollout, Start, Tape};
 use tfstl::stl::{Mode, SignalSet};
 
-/// Control steps of the rollouts (the coverage task's horizon).
-pub const T: usize = 55;
+/// Control steps of the rollouts ([`crate::caps::TRAIN_HORIZON`]).
+pub const T: usize = crate::caps::TRAIN_HORIZON;
 /// States per rollout.
 pub const N: usize = T + 1;
 /// Jobs per parallel work item.
@@ -157,13 +157,13 @@ impl Timing {
 }
 
 /// Buffers reused from batch to batch.
-pub struct Buffers<E: TrainEncoder<NE>, const NH: usize, const NE: usize> {
+pub struct Buffers<E: Encoder<NE>, const NH: usize, const NE: usize> {
     tapes: Vec<E::Tape>,
     enc_grads: Vec<E::Params>,
     item_grads: Vec<Box<CoreGrads<NH, NE>>>,
 }
 
-impl<E: TrainEncoder<NE>, const NH: usize, const NE: usize> Default for Buffers<E, NH, NE> {
+impl<E: Encoder<NE>, const NH: usize, const NE: usize> Default for Buffers<E, NH, NE> {
     fn default() -> Self {
         Buffers {
             tapes: Vec::new(),
@@ -184,7 +184,7 @@ struct ItemOut<const NE: usize> {
 }
 
 /// Encoder codes of `envs` (in parallel), keeping each forward's tape in `tapes`.
-fn codes<E: TrainEncoder<NE>, const NE: usize>(
+fn codes<E: Encoder<NE>, const NE: usize>(
     enc: &E::Params,
     inputs: &[&E::Input],
     tapes: &mut Vec<E::Tape>,
@@ -200,7 +200,7 @@ fn codes<E: TrainEncoder<NE>, const NE: usize>(
 }
 
 /// The batch loss of `envs` and its gradient, written into `grad` (overwritten).
-pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
+pub fn gradient<E: Encoder<NE>, const NH: usize, const NE: usize>(
     params: &ModelParams<E::Params, NH, NE>,
     config: &ModelConfig<TASK_CAP, TASK_NS, TASK_NT>,
     envs: &[EnvJobs<'_, E::Input>],
@@ -354,7 +354,7 @@ pub fn gradient<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
 
 /// Exact robustness of closed-loop rollouts (no gradients): for each environment, its
 /// `(x0, disturbance)` samples; results in the same order. Parallel over environments.
-pub fn robustness_of<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
+pub fn robustness_of<E: Encoder<NE>, const NH: usize, const NE: usize>(
     params: &ModelParams<E::Params, NH, NE>,
     config: &ModelConfig<TASK_CAP, TASK_NS, TASK_NT>,
     envs: &[(&EnvData<E::Input>, Vec<([f32; NX], Vec<[f32; NU]>)>)],

@@ -489,10 +489,10 @@ impl TrainConfig {
         for (k, s) in [("loss.p_own", &l.p_own), ("loss.p_own_adv", &l.p_own_adv)] {
             s.check(k, source, |v| (0.0..=1.0).contains(&v), "in [0, 1]")?;
         }
-        if self.adapt.samples == 0 || self.adapt.samples as usize > super::eval::MAX_SAMPLES {
+        if self.adapt.samples == 0 || self.adapt.samples as usize > crate::caps::MAX_SAMPLES {
             return bad(
                 "adapt.samples",
-                &format!("must be in 1..={}", super::eval::MAX_SAMPLES),
+                &format!("must be in 1..={}", crate::caps::MAX_SAMPLES),
             );
         }
         if !pos(self.adapt.lr) {

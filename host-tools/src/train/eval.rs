@@ -7,28 +7,26 @@
 //! tool can replay them. The controller's own sampling (TF*) is seeded with
 //! `derive(s, [EVAL, i, 1])`.
 
+use super::TaskModel;
 use super::TrainError;
-use super::arch::{TaskModel, TrainEncoder};
 use super::batch::{N, T};
 use super::data::{derive, stream};
-use super::report::Quantiles;
-use crate::task::{Env, NU, NX, TASK_CAP, TASK_NS, TASK_NT, Task};
-use crate::tfw::HOST_TAPES;
+use crate::caps::{HOST_TAPES, MAX_SAMPLES, TASK_CAP, TASK_NS, TASK_NT};
+use crate::registry::Encoder;
+use crate::stats::Quantiles;
+use crate::task::{Env, NU, NX, Task};
 use rayon::prelude::*;
 use serde::Serialize;
-use tfstl::controller::{ControllerState, Strategy};
+use tfstl::controller::Strategy;
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::InitStateTape;
-use tfstl::model::{ModelConfig, ModelParams};
+use tfstl::model::{LockStepState, ModelConfig, ModelParams};
 use tfstl::nn::LstmState;
 use tfstl::rng::Rng;
 
-/// Largest adaptation sample count `M` the evaluator's controller state holds.
-pub const MAX_SAMPLES: usize = 8;
-
 /// The controller state the evaluator uses.
 pub type EvalState<const NH: usize> =
-    ControllerState<NX, NU, NH, T, N, MAX_SAMPLES, TASK_NS, TASK_CAP, 0, N, HOST_TAPES, HOST_TAPES>;
+    LockStepState<NH, T, N, MAX_SAMPLES, TASK_NS, TASK_CAP, HOST_TAPES>;
 
 /// One closed-loop episode.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -54,7 +52,7 @@ pub fn episode_setup(task: &Task, seed: u64, i: usize) -> (Env, [f32; NX], Rng) 
 }
 
 /// Runs one episode of `model` (encoder weights `enc`) with `strategy`.
-pub fn run_episode<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
+pub fn run_episode<E: Encoder<NE>, const NH: usize, const NE: usize>(
     task: &Task,
     enc: &E::Params,
     model: &TaskModel<'_, E, NH, NE>,
@@ -130,7 +128,7 @@ pub struct Evaluation {
 
 /// Runs `episodes` episodes (in parallel) of the model with weights `params` and
 /// configuration `config`; returns the summary and the episodes.
-pub fn evaluate<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
+pub fn evaluate<E: Encoder<NE>, const NH: usize, const NE: usize>(
     task: &Task,
     params: &ModelParams<E::Params, NH, NE>,
     config: &ModelConfig<TASK_CAP, TASK_NS, TASK_NT>,

@@ -2,15 +2,17 @@
 //! evaluation of every `[eval]` strategy (`NAME.metrics.json`), a PNG of the first strategy's
 //! episodes and the report (`NAME.report.json`).
 
-use super::arch::TrainEncoder;
 use super::config::EncoderKind;
 use super::eval::evaluate;
-use super::report::{Quantiles, Report, load_average};
-use super::run::{Setup, io_err};
+use super::report::{Report, load_average};
+use super::setup::{Setup, io_err};
 use super::trainer::{Params, zeros};
-use super::{TrainError, init, plot};
+use super::{TrainError, plot};
 use crate::Outcome;
-use crate::task::{TASK_CAP, TASK_NS, TASK_NT};
+use crate::caps::{TASK_CAP, TASK_NS, TASK_NT};
+use crate::init;
+use crate::registry::Encoder;
+use crate::stats::Quantiles;
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -51,7 +53,7 @@ struct MetricRow<'a> {
 
 /// The weights of the blob at `path` (checked by the runtime's decoder for this model shape),
 /// which must have been trained with the standardisation of `config`.
-pub fn params_from_blob<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
+pub fn params_from_blob<E: Encoder<NE>, const NH: usize, const NE: usize>(
     path: &Path,
     config: &ModelConfig<TASK_CAP, TASK_NS, TASK_NT>,
 ) -> Result<Box<Params<E, NH, NE>>, TrainError> {
@@ -85,7 +87,7 @@ pub fn params_from_blob<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
 }
 
 /// Writes the blob, evaluates, draws and writes the metrics and the report.
-pub fn outputs<E: TrainEncoder<NE>, const NH: usize, const NE: usize>(
+pub fn outputs<E: Encoder<NE>, const NH: usize, const NE: usize>(
     s: &Setup,
     params: &Params<E, NH, NE>,
     report: &mut Report,

@@ -6,32 +6,42 @@
 //!   minibatches and the seed-derived random streams;
 //! - [`objective`]: the per-sample losses with exact gradients; [`batch`]: a minibatch's loss
 //!   and gradient on every core, independent of the thread count;
-//! - [`run`]: the training loop (Adam with L2 weight decay on the trainable tensors, epochs,
-//!   adversarial rounds, checkpoints, progress, report, blob);
+//! - [`setup`]: what a run reads (config, task, demonstrations, the blob's configuration);
+//!   [`run`]: the model shape through [`crate::registry`], then [`trainer`]: the training loop
+//!   (Adam with L2 weight decay on the trainable tensors, epochs, adversarial rounds,
+//!   checkpoints, progress, report), and [`finish`]: blob, metrics and PNG;
 //! - [`eval`]: closed-loop evaluation (TF, TF*-n through `Model::controller`); [`plot`]: a
 //!   PNG of closed-loop trajectories.
 
-pub mod arch;
 pub mod batch;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod eval;
 pub mod finish;
-pub mod init;
 pub mod objective;
 pub mod plot;
 pub mod report;
 pub mod run;
 pub mod schedule;
+pub mod setup;
 pub mod trainer;
 
 pub use config::TrainConfig;
-pub use run::{TrainOptions, train};
+pub use run::train;
+pub use setup::TrainOptions;
 
+use crate::caps::{TASK_CAP, TASK_NS, TASK_NT};
 use crate::demos::DemoError;
+use crate::registry::{Encoder, InputError};
 use crate::task::TaskError;
 use std::fmt;
+use tfstl::model::Model;
+
+/// The model type training and evaluation use for encoder kind `E`: the runtime view of the
+/// trained weights, at the task capacities.
+pub type TaskModel<'a, E, const NH: usize, const NE: usize> =
+    Model<'a, <E as Encoder<NE>>::View<'a>, NH, NE, TASK_CAP, TASK_NS, TASK_NT>;
 
 /// Why training could not run. Displays as one line.
 #[derive(Clone, Debug, PartialEq)]
@@ -111,6 +121,15 @@ impl std::error::Error for TrainError {}
 impl From<TaskError> for TrainError {
     fn from(e: TaskError) -> Self {
         TrainError::Task(e)
+    }
+}
+
+impl From<InputError> for TrainError {
+    fn from(e: InputError) -> Self {
+        match e {
+            InputError::Task(e) => TrainError::Task(e),
+            InputError::Mismatch(m) => TrainError::Unsupported(m),
+        }
     }
 }
 

@@ -3,51 +3,8 @@
 //! the closed-loop evaluation.
 
 use super::eval::Evaluation;
+use crate::stats::Quantiles;
 use serde::{Deserialize, Serialize};
-
-/// Probabilities of [`Quantiles`].
-pub const PROBS: [f64; 9] = [0.0, 0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95, 1.0];
-
-/// A distribution summary: count, mean, fraction > 0 and quantiles at [`PROBS`] (linear
-/// interpolation between order statistics, as NumPy's default).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Quantiles {
-    /// Number of values.
-    pub n: usize,
-    /// Mean.
-    pub mean: f64,
-    /// Fraction of values > 0.
-    pub positive: f64,
-    /// `[min, q05, q10, q25, median, q75, q90, q95, max]`.
-    pub q: Vec<f64>,
-}
-
-impl Quantiles {
-    /// Of `values` (NaN sorts last).
-    pub fn of(values: &[f32]) -> Quantiles {
-        let mut v: Vec<f64> = values.iter().map(|&x| x as f64).collect();
-        v.sort_by(|a, b| a.total_cmp(b));
-        let n = v.len();
-        if n == 0 {
-            return Quantiles::default();
-        }
-        let q = PROBS
-            .iter()
-            .map(|&p| {
-                let pos = p * (n - 1) as f64;
-                let lo = pos.floor() as usize;
-                let hi = (lo + 1).min(n - 1);
-                v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
-            })
-            .collect();
-        Quantiles {
-            n,
-            mean: v.iter().sum::<f64>() / n as f64,
-            positive: v.iter().filter(|&&x| x > 0.0).count() as f64 / n as f64,
-            q,
-        }
-    }
-}
 
 /// One epoch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -2,15 +2,16 @@
 //! times an adversarial search followed by `round_epochs` epochs; Adam with L2 weight decay on
 //! the trainable tensors after every minibatch; a checkpoint after every epoch.
 
-use super::arch::TrainEncoder;
 use super::batch::{self, Buffers, EnvData, EnvJobs, Job, T, Weights};
 use super::checkpoint::{self, Meta, State};
 use super::data::{TrainSet, derive, epoch_batches, stream};
-use super::init::pytorch_default;
 use super::objective::Execution;
-use super::report::{EpochRecord, Quantiles, Report, RoundRecord};
-use super::run::Setup;
+use super::report::{EpochRecord, Report, RoundRecord};
+use super::setup::Setup;
 use super::{TrainError, TrainOptions};
+use crate::init::pytorch_default;
+use crate::registry::Encoder;
+use crate::stats::Quantiles;
 use crate::task::{Env, NU, NX};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -24,10 +25,10 @@ use tfstl::rng::Rng;
 
 /// Weights of a model with encoder `E`.
 pub type Params<E, const NH: usize, const NE: usize> =
-    ModelParams<<E as TrainEncoder<NE>>::Params, NH, NE>;
+    ModelParams<<E as Encoder<NE>>::Params, NH, NE>;
 
 /// Zero weights on the heap.
-pub fn zeros<E: TrainEncoder<NE>, const NH: usize, const NE: usize>() -> Box<Params<E, NH, NE>> {
+pub fn zeros<E: Encoder<NE>, const NH: usize, const NE: usize>() -> Box<Params<E, NH, NE>> {
     Box::new(ModelParams {
         encoder: E::zeros(),
         init: InitStateParams::zeros(),
@@ -46,7 +47,7 @@ pub fn disturbance(rng: &mut Rng, std: [f32; NU]) -> Vec<[f32; NU]> {
 type Samples = Vec<([f32; NX], Vec<[f32; NU]>)>;
 
 /// The state of one training run.
-pub struct Trainer<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> {
+pub struct Trainer<'s, E: Encoder<NE>, const NH: usize, const NE: usize> {
     s: &'s Setup,
     /// Weights and Adam moments.
     pub state: State<Params<E, NH, NE>>,
@@ -63,7 +64,7 @@ pub struct Trainer<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> {
     bufs: Buffers<E, NH, NE>,
 }
 
-fn env_data<E: TrainEncoder<NE>, const NE: usize>(
+fn env_data<E: Encoder<NE>, const NE: usize>(
     s: &Setup,
     env: &[f32],
 ) -> Result<EnvData<E::Input>, TrainError> {
@@ -74,14 +75,14 @@ fn env_data<E: TrainEncoder<NE>, const NE: usize>(
     })
 }
 
-fn caches<E: TrainEncoder<NE>, const NE: usize>(
+fn caches<E: Encoder<NE>, const NE: usize>(
     s: &Setup,
     envs: &[&[f32]],
 ) -> Result<Vec<EnvData<E::Input>>, TrainError> {
     envs.par_iter().map(|e| env_data::<E, NE>(s, e)).collect()
 }
 
-impl<'s, E: TrainEncoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, NH, NE> {
+impl<'s, E: Encoder<NE>, const NH: usize, const NE: usize> Trainer<'s, E, NH, NE> {
     /// A fresh run (PyTorch-default weights, the initial training set), or the checkpoint's
     /// state when `resume` names one.
     pub fn new(s: &'s Setup, resume: Option<&std::path::Path>) -> Result<Self, TrainError> {

@@ -1,8 +1,8 @@
 //! Robustness of a spec on a recorded signal table: ρ(0), the trace ρ(t), the gradient, and a
 //! human-readable account of which predicate and sample decide ρ(0).
 
-use crate::signal_csv::SignalTable;
-use crate::spec::{print_node, signal_name, subformula, threshold_text};
+use super::csv::SignalTable;
+use super::{print_node, signal_name, subformula, threshold_text};
 use serde::ser::{Serialize, SerializeMap, SerializeStruct, Serializer};
 use tfstl::stl::{
     Cmp, Formula, Interval, Mode, Node, NodeId, Step, StlError, Workspace, workspace_floats,

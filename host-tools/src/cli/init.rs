@@ -1,12 +1,13 @@
-//! Arguments and dispatch of `tfstl init`.
+//! `tfstl init`: an untrained blob (PyTorch-default initialisation) for development.
 
+use crate::Outcome;
+use crate::init::{self, EncoderChoice, InitOptions};
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
-use tfstl_tools::Outcome;
-use tfstl_tools::init::{self, EncoderChoice, InitOptions};
 
+/// `--encoder`.
 #[derive(Clone, Copy, ValueEnum)]
 pub enum Encoder {
     /// MLP over the environment parameters (the MCU choice).
@@ -15,6 +16,7 @@ pub enum Encoder {
     Cnn,
 }
 
+/// `tfstl init`.
 #[derive(Args)]
 pub struct InitArgs {
     /// Task (only `coverage` for now).
@@ -40,6 +42,7 @@ pub struct InitArgs {
     output: PathBuf,
 }
 
+/// Runs `tfstl init`.
 pub fn run(a: InitArgs, out: &mut dyn Write) -> Result<Outcome> {
     let opts = InitOptions {
         task: a.task,

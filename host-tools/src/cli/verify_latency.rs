@@ -1,19 +1,28 @@
-//! Arguments and dispatch of `tfstl verify-latency`.
+//! `tfstl verify-latency`: the controller step against its deadline, on the host or on the
+//! firmware under QEMU.
 
+use crate::Outcome;
+use crate::latency::host::{self, HostOptions};
+use crate::latency::qemu::{self, QemuOptions};
+use crate::latency::{LatencyError, parse_strategies};
 use anyhow::Result;
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
-use tfstl_tools::Outcome;
-use tfstl_tools::latency::host::{self, HostOptions};
-use tfstl_tools::latency::qemu::{self, QemuOptions};
-use tfstl_tools::latency::{LatencyError, parse_strategies};
 
+/// `tfstl verify-latency`.
 #[derive(Args)]
+#[command(after_help = "--weights is required, e.g.\n  \
+    tfstl verify-latency --weights weights/coverage-h32.tfw          # host, pinned cores\n  \
+    tfstl verify-latency --qemu --weights weights/coverage-h32.tfw   # the firmware under QEMU")]
 pub struct LatencyArgs {
-    /// The weights blob.
+    /// The weights blob (required), e.g. weights/coverage-h32.tfw.
     #[arg(long, value_name = "W.tfw")]
     weights: PathBuf,
+    /// Host: the task the random episodes' environments and initial states are drawn from
+    /// (built-in name or TOML file).
+    #[arg(long, value_name = "NAME|FILE", default_value = "coverage")]
+    task: String,
     /// Strategies to time (tf, open-loop, tfstarN).
     #[arg(long, default_value = "tf,tfstar1,tfstar3")]
     strategies: String,
@@ -117,6 +126,7 @@ fn default_firmware() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware"))
 }
 
+/// Runs `tfstl verify-latency`.
 pub fn run(a: LatencyArgs, out: &mut dyn Write) -> Result<Outcome> {
     let strategies = parse_strategies(&a.strategies)?;
     for (name, v) in [
@@ -157,6 +167,7 @@ pub fn run(a: LatencyArgs, out: &mut dyn Write) -> Result<Outcome> {
         }
         let r = host::run(&HostOptions {
             weights: a.weights,
+            task: a.task,
             episodes: a.episodes,
             strategies,
             samples: a.samples,

@@ -3,7 +3,8 @@
 
 use super::Disturbance;
 use crate::convert::task::built_in_task_of;
-use crate::signal_csv::SignalTable;
+use crate::registry::EncoderInput;
+use crate::spec::csv::SignalTable;
 use crate::task::Task;
 use crate::tfw::{EncoderShape, TfwFile, WeightsError};
 use safetensors::{Dtype, SafeTensors};
@@ -45,12 +46,12 @@ pub fn parse_env_arg(s: &str) -> Result<Vec<EnvArg>, String> {
 pub struct EnvInfo {
     /// Parameter names (`env0`, `env1`, … when no task names them).
     pub names: Vec<String>,
-    /// Renders the CNN's image for an environment at a side: `(channels, pixels)`.
-    pub render: Option<Box<dyn Fn(&[f32], usize) -> Result<(usize, Vec<u8>), String>>>,
+    /// The task that renders the CNN's image and draws trials, if one is known.
+    pub task: Option<Task>,
 }
 
-/// Names and renderer for the blob's environment: from `--task`, else from the built-in task
-/// whose plant, spec and signals the blob carries, else generic names `env0`, `env1`, ….
+/// Names and task of the blob's environment: from `--task`, else from the built-in task whose
+/// plant, spec and signals the blob carries, else generic names `env0`, `env1`, ….
 pub fn env_info(f: &TfwFile, task: Option<&str>) -> Result<EnvInfo, WeightsError> {
     let task = match task {
         Some(arg) => {
@@ -69,15 +70,11 @@ pub fn env_info(f: &TfwFile, task: Option<&str>) -> Result<EnvInfo, WeightsError
     Ok(match task {
         Some(t) => EnvInfo {
             names: t.env_names().to_vec(),
-            render: Some(Box::new(move |env: &[f32], side: usize| {
-                let e = t.env(env).map_err(|e| e.to_string())?;
-                let img = t.render(&e, side).map_err(|e| e.to_string())?;
-                Ok((img.channels, img.data))
-            })),
+            task: Some(t),
         },
         None => EnvInfo {
             names: (0..f.config.env_dim).map(|i| format!("env{i}")).collect(),
-            render: None,
+            task: None,
         },
     })
 }
@@ -174,15 +171,6 @@ pub fn disturbances(
     })
 }
 
-/// The encoder's input.
-#[derive(Clone, Debug, PartialEq)]
-pub enum EncoderInput {
-    /// The MLP's parameter vector.
-    Params(Vec<f32>),
-    /// The CNN's image, `[channel][row][col]`, as `f32`.
-    Image(Vec<f32>),
-}
-
 /// Reads the tensor `image` (`[channels, side, side]`, uint8 or float32) of a safetensors file.
 pub fn read_image(path: &Path, channels: usize, side: usize) -> Result<Vec<f32>, WeightsError> {
     let shown = path.display().to_string();
@@ -245,18 +233,26 @@ pub fn encoder_input(
         }
         EncoderShape::Cnn { channels, side, .. } => {
             if let Some(p) = image {
-                return read_image(p, channels, side).map(EncoderInput::Image);
+                return read_image(p, channels, side)
+                    .map(|data| EncoderInput::Image { channels, data });
             }
-            let render = info.render.as_ref().ok_or_else(|| {
+            let task = info.task.as_ref().ok_or_else(|| {
                 WeightsError("this blob's task is not built in, so its image cannot be rendered: pass --image IMG.safetensors or --task FILE.toml".into())
             })?;
-            let (c, px) = render(env, side).map_err(WeightsError)?;
-            if c != channels {
+            let e = task.env(env).map_err(|e| WeightsError(e.to_string()))?;
+            let img = task
+                .render(&e, side)
+                .map_err(|e| WeightsError(e.to_string()))?;
+            if img.channels != channels {
                 return Err(WeightsError(format!(
-                    "the task renders {c} image channels, the blob's CNN reads {channels}"
+                    "the task renders {} image channels, the blob's CNN reads {channels}",
+                    img.channels
                 )));
             }
-            Ok(EncoderInput::Image(px.into_iter().map(f32::from).collect()))
+            Ok(EncoderInput::Image {
+                channels,
+                data: img.data.into_iter().map(f32::from).collect(),
+            })
         }
     }
 }

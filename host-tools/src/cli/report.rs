@@ -1,19 +1,14 @@
 //! `tfstl report`: the paper's experiments as report.md and figures.
 
+use super::parse_positive;
+use crate::Outcome;
+use crate::report::{self, ABLATION_DIR, ReportOptions};
 use anyhow::Result;
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
-use tfstl_tools::Outcome;
-use tfstl_tools::report::{self, ABLATION_DIR, ReportOptions};
 
-fn parse_positive(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(n) if n > 0 => Ok(n),
-        _ => Err(format!("expected a whole number ≥ 1, found `{s}`")),
-    }
-}
-
+/// `tfstl report`.
 #[derive(Args)]
 pub struct ReportArgs {
     /// Output folder: report.md, the figures, and models/ for models trained by the run.
@@ -37,6 +32,7 @@ pub struct ReportArgs {
     seed: u64,
 }
 
+/// Runs `tfstl report`.
 pub fn run(a: ReportArgs, out: &mut dyn Write) -> Result<Outcome> {
     let threads = a
         .threads

@@ -2,17 +2,11 @@
 //! [`crate::task::Task`]: plant, horizon, spec, signal template with `x_cov` as environment
 //! parameter 0) plus what a model adds — standardisation and adaptation defaults.
 
-use crate::task::{TASK_CAP, TASK_NS, TASK_NT, Task};
+use super::Task;
+use crate::caps::{TASK_CAP, TASK_NS, TASK_NT};
 use tfstl::adapt::AdaptConfig;
 use tfstl::model::ModelConfig;
 use tfstl::policy::Standardise;
-
-/// Formula capacity of the configuration.
-pub const CAP: usize = TASK_CAP;
-/// Signal capacity.
-pub const NS: usize = TASK_NS;
-/// Template-term capacity.
-pub const NT: usize = TASK_NT;
 
 /// LSTM input standardisation: roughly the workspace's centre and spread (x ∈ [2, 8] and the
 /// coverage discs span x ∈ [−1, 12]; y runs from −4 to the goal at 13; heading about π/2; V in
@@ -32,7 +26,7 @@ pub const CONTROLS: Standardise<2> = Standardise {
 /// The coverage model configuration. Adaptation defaults: `M = 4` disturbance samples,
 /// `N_gd = 3`, Adam at lr 1e-3, exact semantics ([`AdaptConfig::default`]); TF*-n overrides
 /// `N_gd` per controller and firmware may lower `M`.
-pub fn config() -> ModelConfig<CAP, NS, NT> {
+pub fn config() -> ModelConfig<TASK_CAP, TASK_NS, TASK_NT> {
     let task = Task::coverage();
     ModelConfig {
         dynamics: task.dynamics(),

@@ -1,15 +1,123 @@
-//! `tfstl demos generate | import | plot`: the commands behind the CLI.
+//! `tfstl demos generate | import | plot`: arguments, and what each writes.
 
-use super::index::{Meta, Origin, write_dir};
-use super::{Demo, DemoError, GenerateOptions, csv, generate as gen_demos, load, plot as draw};
+use super::TaskArg;
 use crate::Outcome;
-use crate::task::{NX, Task};
+use crate::demos::driver::DriverVersion;
+use crate::demos::index::{Meta, Origin, file_name, write_dir};
+use crate::demos::{
+    Demo, DemoError, GenerateOptions, csv, generate as gen_demos, load, plot as draw,
+};
+use crate::stats::{median, sorted};
+use crate::task::Task;
+use clap::{Args, Subcommand, ValueEnum};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use tfstl::dynamics::Dynamics;
 
-/// The scripted driver's name in `index.json`.
-pub const DRIVER: &str = "tfstl scripted driver v1";
+/// `tfstl demos …`.
+#[derive(Subcommand)]
+pub enum DemosCommand {
+    /// Drive the task like a person with a joystick; keep runs that satisfy the spec.
+    #[command(
+        after_help = "The shipped weights/demos/coverage is reproduced byte for byte by\n  \
+        tfstl demos generate --task coverage --count 32 --seed 0 --driver v1 --out DIR"
+    )]
+    Generate(GenerateArgs),
+    /// Validate demonstration CSVs recorded elsewhere and write them in canonical form.
+    Import(ImportArgs),
+    /// Draw the demonstrations of a folder over their environments (PNG).
+    Plot(PlotArgs),
+}
+
+/// The scripted driver's version.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DriverArg {
+    /// The first version: enters the cover disc along the line it leaves by (made the shipped
+    /// weights/demos/coverage).
+    V1,
+    /// Enters along a blend of the arrival and exit lines (fewer botched starts).
+    V2,
+}
+
+/// `tfstl demos generate`.
+#[derive(Args)]
+pub struct GenerateArgs {
+    #[command(flatten)]
+    task: TaskArg,
+    /// Number of demonstrations.
+    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    count: u32,
+    /// Seed (the same seed and driver write byte-identical files).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Version of the scripted driver.
+    #[arg(long, value_enum, default_value = "v2")]
+    driver: DriverArg,
+    /// Output folder.
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Replace the demonstrations already in DIR.
+    #[arg(long)]
+    force: bool,
+}
+
+/// `tfstl demos import`.
+#[derive(Args)]
+pub struct ImportArgs {
+    #[command(flatten)]
+    task: TaskArg,
+    /// Demonstration CSV files (`# tfstl-demo v1 ...` comment, header t,x,y,psi,V,a,delta).
+    #[arg(required = true, value_name = "FILES")]
+    files: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Replace the demonstrations already in DIR.
+    #[arg(long)]
+    force: bool,
+    /// Keep runs that violate the spec (rho <= 0) instead of failing.
+    #[arg(long)]
+    allow_violating: bool,
+}
+
+/// `tfstl demos plot`.
+#[derive(Args)]
+pub struct PlotArgs {
+    #[command(flatten)]
+    task: TaskArg,
+    /// Demonstration folder (with index.json).
+    #[arg(value_name = "DIR")]
+    dir: PathBuf,
+    /// PNG file to write.
+    #[arg(short, long, value_name = "PNG")]
+    out: PathBuf,
+}
+
+/// Runs `tfstl demos …`.
+pub fn run(c: &DemosCommand, out: &mut dyn Write) -> Result<Outcome, DemoError> {
+    match c {
+        DemosCommand::Generate(a) => {
+            let task = Task::load(&a.task.task)?;
+            let opts = GenerateOptions {
+                driver: match a.driver {
+                    DriverArg::V1 => DriverVersion::V1,
+                    DriverArg::V2 => DriverVersion::V2,
+                },
+                count: a.count as usize,
+                seed: a.seed,
+                ..GenerateOptions::default()
+            };
+            generate(&task, &opts, &a.out, a.force, out)
+        }
+        DemosCommand::Import(a) => {
+            let task = Task::load(&a.task.task)?;
+            import(&task, &a.files, &a.out, a.force, a.allow_violating, out)
+        }
+        DemosCommand::Plot(a) => {
+            let task = Task::load(&a.task.task)?;
+            plot(&task, &a.dir, &a.out, out)
+        }
+    }
+}
 
 fn out_err(e: std::io::Error) -> DemoError {
     DemoError::File {
@@ -25,22 +133,6 @@ fn env_text(task: &Task, d: &Demo) -> String {
         .map(|(k, v)| format!("{k}={v}"))
         .collect::<Vec<_>>()
         .join(" ")
-}
-
-/// Largest `|x_{t+1} − step(x_t, u_t)|` over a run (0 for generated runs).
-pub fn model_residual(task: &Task, d: &Demo) -> f32 {
-    let bike = task.dynamics();
-    let mut worst = 0.0f32;
-    for (t, u) in d.controls.iter().enumerate() {
-        let next = bike.step(&d.states[t], u);
-        for i in 0..NX {
-            let e = (next[i] - d.states[t + 1][i]).abs();
-            if e > worst || e.is_nan() {
-                worst = e;
-            }
-        }
-    }
-    worst
 }
 
 /// `tfstl demos generate`: writes `opts.count` runs into `dir`, one line per run to `out`.
@@ -68,7 +160,7 @@ pub fn generate(
         task,
         &demos,
         Origin::Generated {
-            driver: DRIVER.into(),
+            driver: opts.driver.name().into(),
             seed: opts.seed,
             count: opts.count,
         },
@@ -87,15 +179,16 @@ pub fn generate(
         )
         .map_err(out_err)?;
     }
-    let mut rhos: Vec<f32> = demos.iter().map(|d| d.rho).collect();
-    rhos.sort_by(f32::total_cmp);
-    if let (Some(lo), Some(hi)) = (rhos.first(), rhos.last()) {
+    let rhos = sorted(demos.iter().map(|d| f64::from(d.rho)));
+    if let (Some(lo), Some(mid), Some(hi)) = (rhos.first(), median(&rhos), rhos.last()) {
         writeln!(
             out,
-            "wrote {} demonstrations and index.json to {} (rho min {lo}, median {}, max {hi})",
+            "wrote {} demonstrations and index.json to {} (rho min {}, median {}, max {})",
             demos.len(),
             dir.display(),
-            rhos[rhos.len() / 2]
+            *lo as f32,
+            mid as f32,
+            *hi as f32
         )
         .map_err(out_err)?;
     }
@@ -139,11 +232,11 @@ pub fn import(
         writeln!(
             out,
             "{s} -> {}  {}  rho={}{}  model residual {:e}",
-            super::index::file_name(i),
+            file_name(i),
             env_text(task, d),
             d.rho,
             if d.rho > 0.0 { "" } else { " VIOLATES" },
-            model_residual(task, d)
+            crate::demos::model_residual(task, d)
         )
         .map_err(out_err)?;
     }

@@ -1,12 +1,14 @@
 //! `tfstl simulate`: closed-loop evaluation of every strategy.
 
+use super::{parse_finite, parse_positive};
+use crate::Outcome;
+use crate::closed_loop::StrategyKind;
+use crate::simulate::{self, DEFAULT_TRIALS, DEFAULT_WEIGHTS, SimOptions};
+use crate::task::Task;
 use anyhow::Result;
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
-use tfstl_tools::Outcome;
-use tfstl_tools::simulate::{self, DEFAULT_TRIALS, DEFAULT_WEIGHTS, SimOptions, StrategyKind};
-use tfstl_tools::task::Task;
 
 /// A parsed `--strategies` list.
 #[derive(Clone)]
@@ -16,20 +18,7 @@ fn parse_strategies(s: &str) -> Result<Strategies, String> {
     StrategyKind::parse_list(s).map(Strategies)
 }
 
-fn parse_positive(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(n) if n > 0 => Ok(n),
-        _ => Err(format!("expected a whole number ≥ 1, found `{s}`")),
-    }
-}
-
-fn parse_finite(s: &str) -> Result<f32, String> {
-    match s.parse::<f32>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(format!("expected a finite number, found `{s}`")),
-    }
-}
-
+/// `tfstl simulate`.
 #[derive(Args)]
 pub struct SimulateArgs {
     /// Controller blob (default: the shipped paper-size model, LSTM 128 + CNN encoder).
@@ -62,6 +51,7 @@ pub struct SimulateArgs {
     threads: usize,
 }
 
+/// Runs `tfstl simulate`.
 pub fn run(a: SimulateArgs, out: &mut dyn Write) -> Result<Outcome> {
     let opts = SimOptions {
         weights: a.weights,

@@ -1,15 +1,106 @@
-//! `tfstl spec check` and `tfstl spec eval`: the commands' logic and their output format.
+//! `tfstl spec check` and `tfstl spec eval`: arguments, and the commands' output format.
 
 use crate::Outcome;
-use crate::signal_csv::{CsvError, SignalTable};
+use crate::spec::csv::{CsvError, SignalTable};
+use crate::spec::eval::{eval_json, evaluate, explain};
 use crate::spec::{
     HostFormula, SignalNames, SpecError, parse_host, print, signal_name, signals_read,
 };
-use crate::spec_eval::{eval_json, evaluate, explain};
+use clap::{Args, Subcommand};
 use std::fmt;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use tfstl::stl::{Mode, StlError};
+
+/// `tfstl spec …`.
+#[derive(Subcommand)]
+pub enum SpecCommand {
+    /// Parse a spec; print its canonical form, depth, horizon and the signals it reads.
+    #[command(after_help = GRAMMAR_HELP)]
+    Check(CheckArgs),
+    /// Robustness ρ of a spec on signals from a CSV file (header row of signal names).
+    #[command(after_help = GRAMMAR_HELP)]
+    Eval(EvalArgs),
+}
+
+/// The grammar pointer under every `spec` command's help.
+pub const GRAMMAR_HELP: &str = "Spec grammar (operators, intervals, precedence, definitions, comments): docs/spec.md. \
+F/eventually, G/always, U/until, ->/implies, !, &, |; e.g. 'always[0,10] (V < 2) & eventually d_goal < 0'.";
+
+/// The spec, inline or from a file.
+#[derive(Args)]
+#[group(required = true, multiple = false)]
+pub struct SpecArg {
+    /// Spec text.
+    #[arg(
+        long,
+        value_name = "TEXT",
+        help = "Spec text, e.g. 'G[0,10] (V < 2) & F d_goal < 0'"
+    )]
+    spec: Option<String>,
+    /// Read the spec text from a file.
+    #[arg(long, value_name = "PATH")]
+    spec_file: Option<PathBuf>,
+}
+
+impl SpecArg {
+    fn input(&self) -> SpecInput {
+        match (&self.spec, &self.spec_file) {
+            (Some(t), _) => SpecInput::Text(t.clone()),
+            (None, Some(p)) => SpecInput::File(p.clone()),
+            // clap's group makes exactly one of them present.
+            (None, None) => SpecInput::Text(String::new()),
+        }
+    }
+}
+
+/// `tfstl spec check`.
+#[derive(Args)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    spec: SpecArg,
+}
+
+/// `tfstl spec eval`.
+#[derive(Args)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    spec: SpecArg,
+    /// CSV file: a header row of signal names, then one row per sample.
+    #[arg(long, value_name = "FILE")]
+    signals: PathBuf,
+    /// Smooth (log-sum-exp) semantics at temperature BETA instead of exact min/max.
+    #[arg(long, value_name = "BETA", value_parser = parse_beta)]
+    smooth: Option<f32>,
+    /// Print one JSON object: {"rho", "trace", "grad"} (and "explain" with --explain).
+    #[arg(long)]
+    json: bool,
+    /// Explain which predicate and sample decide ρ(0) (exact semantics).
+    #[arg(long)]
+    explain: bool,
+}
+
+fn parse_beta(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(b) if b.is_finite() && b > 0.0 => Ok(b),
+        _ => Err(format!("expected a finite number > 0, found `{s}`")),
+    }
+}
+
+/// Runs `tfstl spec …`.
+pub fn run(c: &SpecCommand, out: &mut dyn Write) -> Result<Outcome, SpecCmdError> {
+    match c {
+        SpecCommand::Check(a) => check(&a.spec.input(), out),
+        SpecCommand::Eval(a) => {
+            let opts = EvalOptions {
+                smooth: a.smooth,
+                json: a.json,
+                explain: a.explain,
+            };
+            eval(&a.spec.input(), &a.signals, &opts, out)
+        }
+    }
+}
 
 /// Where a spec's text comes from.
 #[derive(Clone, Debug)]
