@@ -86,6 +86,15 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
   --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 1024 --ram-kib 192 --snapshot firmware/footprint-h128-full-gates.txt
 
+# ---- host speed: no vector unit falls off a cliff ----
+# The controller bench built for SSE2, AVX2 and AVX-512 (those this CPU runs), lock-step
+# (M = 4) against one sample at a time (M = 1): every build must compute the same bits and no
+# M = 4 row may cost more than 8x its M = 1 (4x the work; a lock-step kernel whose accumulators
+# left the registers showed 20-38x). Short criterion runs: a check for cliffs, not a measurement.
+step "host speed: controller bench per vector unit, same bits, M = 4 / M = 1 <= 8"
+UNITS="sse2 avx2 avx512" NHS=128 ROWS="rollout_rho rollout_grad_tapes tfstar3_step_tapes" \
+  WARM_UP=0.3 MEASUREMENT=0.6 timeout 1500 bench/vector-units.sh --check
+
 # ---- scale: the cluster path under Slurm itself ----
 # A single-node Slurm (Debian's slurm-wlm and munge, installed when missing) runs
 # scale/slurm/verify.sbatch: a 4-task array of `tfstl simulate --shard` and the dependent merge,
