@@ -9,9 +9,12 @@
 //! baseline through [`Baseline::step`]. A [`Probe`] brackets every step call (and nothing
 //! else), which is where the callers put their clocks.
 
+pub mod baseline;
+pub mod lbfgs;
+
 use crate::caps::{HOST_CAP, HOST_NS, HOST_TAPES, MAX_SAMPLES};
 use crate::registry::{HostModel, HostView};
-use crate::simulate::baseline::{Baseline, BaselineState, baseline_options};
+use baseline::{Baseline, BaselineState, baseline_options};
 use std::fmt;
 use tfstl::controller::Strategy;
 use tfstl::dynamics::Dynamics;
@@ -48,7 +51,7 @@ pub fn check_samples(samples: u16) -> Result<(), String> {
 pub enum StrategyKind {
     /// Open-loop, TF or TF*-n through [`tfstl::controller::Controller`].
     Runtime(Strategy),
-    /// The L-BFGS shooting method ([`crate::simulate::baseline`]).
+    /// The L-BFGS shooting method ([`baseline`]).
     Baseline,
 }
 

@@ -1,16 +1,18 @@
-//! Figures of closed-loop results (PNG via plotters' bitmap backend, with the embedded font of
-//! [`crate::demos::plot`]): trajectories over their environments, box plots of robustness,
+//! Figures of closed-loop results (PNG via plotters' bitmap backend, in the shared look of
+//! [`style`]): trajectories over their environments, box plots of robustness,
 //! empirical distributions of step times, success-rate bars beside the paper's.
 //!
 //! Each drawing function draws into a caller's [`Area`], so a figure can combine several.
 
-use crate::demos::plot::{FAMILY, font_registered, outline, region_colour};
+pub mod style;
+
 use crate::stats::quantile;
 use crate::task::{Channel, Env, Task};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
+use style::{FAMILY, font_registered, outline, region_colour};
 
 /// A drawing area of a bitmap.
 pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
@@ -67,7 +69,7 @@ pub fn strategy_colour(name: &str, i: usize) -> RGBColor {
         "tfstar1" | "TF*-1" => RGBColor(255, 127, 14),
         "tfstar3" | "TF*-3" => RGBColor(44, 160, 44),
         "baseline" => RGBColor(148, 103, 189),
-        _ => crate::demos::plot::run_colour(i),
+        _ => style::run_colour(i),
     }
 }
 
@@ -102,15 +104,51 @@ pub struct Panel {
     pub lines: Vec<Line>,
 }
 
+/// How a map panel is drawn beyond its regions and paths ([`MapLook::default`]: neither).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MapLook {
+    /// Axis ticks with their values and the axis names `x (m)`, `y (m)`.
+    pub axes: bool,
+    /// Paths from the widest (the first) to the narrowest (the last), so that paths which
+    /// coincide (strategies with the same trajectory) all stay visible.
+    pub nested: bool,
+}
+
 /// Draws a map panel: the task's regions in `panel.env`, each path with a dot per sample,
 /// a ring at its start and a filled dot at its end.
 pub fn map_panel(area: &Area<'_>, task: &Task, panel: &Panel) -> Result<(), FigureError> {
+    map_panel_with(area, task, panel, MapLook::default())
+}
+
+/// [`map_panel`] drawn with `look`.
+pub fn map_panel_with(
+    area: &Area<'_>,
+    task: &Task,
+    panel: &Panel,
+    look: MapLook,
+) -> Result<(), FigureError> {
     let world = task.world();
-    let mut chart = ChartBuilder::on(area)
-        .margin(6)
-        .caption(&panel.caption, (FAMILY, 15))
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(6).caption(&panel.caption, (FAMILY, 15));
+    if look.axes {
+        builder.x_label_area_size(34).y_label_area_size(40);
+    }
+    let mut chart = builder
         .build_cartesian_2d(world.x[0]..world.x[1], world.y[0]..world.y[1])
         .map_err(err)?;
+    if look.axes {
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(6)
+            .y_labels(8)
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .label_style((FAMILY, 12))
+            .axis_desc_style((FAMILY, 13))
+            .draw()
+            .map_err(err)?;
+    }
     chart
         .plotting_area()
         .fill(&RGBColor(250, 250, 250))
@@ -127,20 +165,30 @@ pub fn map_panel(area: &Area<'_>, task: &Task, panel: &Panel) -> Result<(), Figu
             )))
             .map_err(err)?;
     }
-    for line in &panel.lines {
+    let n = panel.lines.len();
+    for (j, line) in panel.lines.iter().enumerate() {
         let pts: Vec<(f64, f64)> = line
             .states
             .iter()
             .map(|x| (f64::from(x[0]), f64::from(x[1])))
             .collect();
+        // Nested: the first path 2 px wider per path drawn after it, dots alike.
+        let extra = if look.nested {
+            2 * (n - 1 - j) as u32
+        } else {
+            0
+        };
         chart
             .draw_series(LineSeries::new(
                 pts.iter().copied(),
-                line.colour.stroke_width(2),
+                line.colour.stroke_width(2 + extra),
             ))
             .map_err(err)?;
         chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 2, line.colour.filled())))
+            .draw_series(
+                pts.iter()
+                    .map(|&p| Circle::new(p, 2 + extra / 2, line.colour.filled())),
+            )
             .map_err(err)?;
         if let (Some(&first), Some(&last)) = (pts.first(), pts.last()) {
             let end = match line.end {
@@ -169,15 +217,48 @@ pub fn map_grid(
     panels: &[Panel],
     cols: usize,
 ) -> Result<(), FigureError> {
+    map_grid_with(area, task, panels, cols, MapLook::default())
+}
+
+/// [`map_grid`] with every panel drawn with `look`.
+pub fn map_grid_with(
+    area: &Area<'_>,
+    task: &Task,
+    panels: &[Panel],
+    cols: usize,
+    look: MapLook,
+) -> Result<(), FigureError> {
     if panels.is_empty() {
         return Ok(());
     }
     let cols = cols.clamp(1, panels.len());
     let rows = panels.len().div_ceil(cols);
     for (p, a) in panels.iter().zip(area.split_evenly((rows, cols)).iter()) {
-        map_panel(a, task, p)?;
+        map_panel_with(a, task, p, look)?;
     }
     Ok(())
+}
+
+/// Legend entries for the regions [`map_panel`] fills: the initial set, then each region by
+/// name, in the colours the panels show (the fill over the panel's background).
+pub fn region_legend(task: &Task) -> Vec<(String, RGBColor)> {
+    // The panels fill with 45 % opacity over RGB(250, 250, 250).
+    let shown = |c: RGBColor| {
+        let m = |v: u8| (0.45 * f64::from(v) + 0.55 * 250.0).round() as u8;
+        RGBColor(m(c.0), m(c.1), m(c.2))
+    };
+    let mut v = Vec::new();
+    for c in task.channels() {
+        match *c {
+            Channel::Initial => v.push(("initial set".to_owned(), shown(RGBColor(200, 200, 200)))),
+            Channel::Region(r) => {
+                if let Some(region) = task.regions().get(r) {
+                    v.push((region.name.clone(), shown(region_colour(task, r))));
+                }
+            }
+        }
+    }
+    v
 }
 
 /// A legend row: a coloured swatch and a label per entry.

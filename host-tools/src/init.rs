@@ -26,7 +26,7 @@ use tfstl::weights::{BlobError, EncoderLayout, Provenance, encode};
 pub enum EncoderChoice {
     /// MLP over the parameter vector `[x_cov]` (the MCU choice).
     Mlp,
-    /// The paper's CNN over a 4 × 480 × 480 image (host only: the image cannot live on an MCU).
+    /// The paper's CNN over a 4 × S × S image (host only: the image cannot live on an MCU).
     Cnn,
 }
 
@@ -48,6 +48,8 @@ pub struct InitOptions {
     /// Code size for the MLP encoder (default [`DEFAULT_MLP_CODE`]); the CNN's follows from
     /// its image side.
     pub ne: Option<usize>,
+    /// The CNN's image side (default [`CNN_IMAGE`]); a side [`crate::registry`] lists.
+    pub image_side: Option<usize>,
     /// Initialisation seed.
     pub seed: u64,
     /// Creation date stored in the provenance (ISO-8601).
@@ -200,13 +202,16 @@ pub fn shape(opts: &InitOptions) -> ModelShape {
             np: 1,
             ne: opts.ne.unwrap_or(DEFAULT_MLP_CODE),
         },
-        EncoderChoice::Cnn => EncoderShape::Cnn {
-            channels: CNN_C,
-            c1: CNN_C1,
-            k: CNN_K,
-            side: CNN_IMAGE,
-            ne: opts.ne.or(cnn_code(CNN_IMAGE)).unwrap_or(0),
-        },
+        EncoderChoice::Cnn => {
+            let side = opts.image_side.unwrap_or(CNN_IMAGE);
+            EncoderShape::Cnn {
+                channels: CNN_C,
+                c1: CNN_C1,
+                k: CNN_K,
+                side,
+                ne: opts.ne.or(cnn_code(side)).unwrap_or(0),
+            }
+        }
     };
     ModelShape {
         nh: opts.nh,
@@ -218,6 +223,13 @@ pub fn shape(opts: &InitOptions) -> ModelShape {
 pub fn init_blob(opts: &InitOptions) -> Result<Vec<u8>, InitError> {
     if opts.task != "coverage" {
         return Err(InitError::UnknownTask(opts.task.clone()));
+    }
+    if opts.encoder == EncoderChoice::Mlp && opts.image_side.is_some() {
+        return Err(InitError::Unsupported(
+            "an image side is for the CNN encoder (--encoder cnn); the MLP reads the \
+             environment parameters"
+                .into(),
+        ));
     }
     dispatch(&shape(opts), Build(opts)).map_err(|e| InitError::Unsupported(e.0))?
 }

@@ -6,7 +6,8 @@ mod common;
 
 use common::*;
 use serde_json::Value;
-use tfstl::controller::ControllerState;
+use tfstl::controller::{ControllerState, controller_state_bytes};
+use tfstl::footprint::{Abi, Shape};
 
 // Tolerance table (absolute).
 /// Robustness printed by `rollout` (f32 engine) vs the f64 brute force on the same states.
@@ -141,9 +142,29 @@ fn inspect_shows_shapes_crcs_spec_parameters_and_memory() {
     assert_eq!(j["body_crc"]["stored"], format!("{bcrc:08x}"));
     assert_eq!(j["provenance"]["seed"], 11);
     assert_eq!(j["ram"]["samples"], 7);
-    // The firmware's state for this blob: NH 32, T 55, M 7, 4 signals, 15 nodes.
-    let want = core::mem::size_of::<ControllerState<4, 2, 32, 55, 56, 7, 4, 15>>();
-    assert_eq!(j["ram"]["controller_state"], want);
+    // The runtime's footprint of this blob's states (NH 32, T 55, M 7, 4 signals, 15 nodes)
+    // on a 32-bit target, with the full tape and with the firmware's 7 checkpoints of 8; at
+    // the host's width the same functions give the types' sizes.
+    let shape = Shape::new(4, 2, 32, 55, 7, 4, 15);
+    let ckpt = shape.with_checkpoints(7, 8);
+    assert_eq!(
+        j["ram"]["full_tape"]["controller_state"],
+        controller_state_bytes(Abi::BITS32, &shape)
+    );
+    assert_eq!(j["ram"]["checkpointed_tape"]["checkpoints"], 7);
+    assert_eq!(j["ram"]["checkpointed_tape"]["segment"], 8);
+    assert_eq!(
+        j["ram"]["checkpointed_tape"]["controller_state"],
+        controller_state_bytes(Abi::BITS32, &ckpt)
+    );
+    assert_eq!(
+        controller_state_bytes(Abi::NATIVE, &shape),
+        size_of::<ControllerState<4, 2, 32, 55, 56, 7, 4, 15>>()
+    );
+    assert_eq!(
+        controller_state_bytes(Abi::NATIVE, &ckpt),
+        size_of::<ControllerState<4, 2, 32, 55, 56, 7, 4, 15, 7, 8>>()
+    );
     assert_eq!(j["flash"]["blob"], bytes.len());
 }
 

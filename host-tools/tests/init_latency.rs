@@ -27,6 +27,7 @@ fn opts(nh: usize, encoder: EncoderChoice, seed: u64) -> InitOptions {
         nh,
         encoder,
         ne: None,
+        image_side: None,
         seed,
         created: "2026-01-01".into(),
     }

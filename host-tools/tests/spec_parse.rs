@@ -423,7 +423,7 @@ fn error_redefinition_and_misused_names() {
         &err("F = x<1; F"),
         1,
         1,
-        "`F` is a keyword (F, G, U) and cannot be defined",
+        "`F` is a keyword (F, G, U, eventually, always, until, implies) and cannot be defined",
     );
     check(
         &err("a = x<1; a < 2"),
@@ -502,4 +502,52 @@ fn error_nesting_too_deep_is_an_error_not_a_crash() {
     // Long flat chains are fine (no recursion per operand).
     let chain = vec!["x < 1"; 128].join(" -> ");
     assert_eq!(sx(&chain).matches("->").count(), 127);
+}
+
+#[test]
+fn word_keywords_read_as_their_symbols() {
+    for (words, symbols) in [
+        ("eventually[0,5] x < 1", "F[0,5] x < 1"),
+        ("always x > 0", "G x > 0"),
+        ("x < 1 until[2,4] y > 0", "x < 1 U[2,4] y > 0"),
+        ("x < 1 until y > 0", "x < 1 U y > 0"),
+        (
+            "x < 1 implies y > 0 implies z < 2",
+            "x < 1 -> y > 0 -> z < 2",
+        ),
+        (
+            "always[0,10] (V < 2) & eventually d_goal < 0",
+            "G[0,10] (V < 2) & F d_goal < 0",
+        ),
+        (
+            "!eventually always[0,8] a < 0 until b > 1 | c < 0 implies d > 0",
+            "!F G[0,8] a < 0 U b > 1 | c < 0 -> d > 0",
+        ),
+        (
+            "cov = d_cov < 0 & V < 2\ngoal = d_goal < 0 & V < 0.5\n\
+             ((eventually always[0,8] cov) until (eventually always goal)) & always !(d_obs < 0)",
+            "((F G[0,8] (d_cov < 0 & V < 2)) U (F G (d_goal < 0 & V < 0.5))) & G !(d_obs < 0)",
+        ),
+    ] {
+        assert_eq!(sx(words), sx(symbols), "{words}");
+    }
+    // Only whole words are keywords.
+    assert_eq!(
+        sx("always_on < 1 & untilx > 0 | implies2 < 3"),
+        "(| (& (< always_on 1) (> untilx 0)) (< implies2 3))"
+    );
+    let e = err("a<1 & until<2");
+    assert_eq!(
+        e.kind,
+        SpecErrorKind::Expected {
+            expected: "a formula".into(),
+            found: Found::Token("until".into())
+        }
+    );
+    check(
+        &err("always = x<1; always"),
+        1,
+        1,
+        "`always` is a keyword (F, G, U, eventually, always, until, implies) and cannot be defined",
+    );
 }

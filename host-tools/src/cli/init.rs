@@ -12,7 +12,7 @@ use std::path::PathBuf;
 pub enum Encoder {
     /// MLP over the environment parameters (the MCU choice).
     Mlp,
-    /// The paper's CNN over a 4×480×480 image.
+    /// The paper's CNN over a 4×S×S image (S = --image-side).
     Cnn,
 }
 
@@ -22,15 +22,20 @@ pub struct InitArgs {
     /// Task (only `coverage` for now).
     #[arg(long, default_value = "coverage")]
     task: String,
-    /// LSTM hidden size (16, 32, 64 or 128).
+    /// LSTM hidden size (16, 32, 64 or 128; a shape this build lacks is refused with the
+    /// list of those it runs).
     #[arg(long, value_name = "N")]
     nh: usize,
     /// Environment encoder.
     #[arg(long, value_enum, default_value = "mlp")]
     encoder: Encoder,
-    /// Code size of the MLP encoder (16, 32 or 64; default 16); the CNN's is 64.
+    /// Code size of the MLP encoder (16, 32 or 64; default 16); the CNN's follows from its
+    /// image side (64 at 480).
     #[arg(long, value_name = "N")]
     ne: Option<usize>,
+    /// The CNN's image side in pixels (default 480, the paper's).
+    #[arg(long, value_name = "S")]
+    image_side: Option<usize>,
     /// Initialisation seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -52,6 +57,7 @@ pub fn run(a: InitArgs, out: &mut dyn Write) -> Result<Outcome> {
             Encoder::Cnn => EncoderChoice::Cnn,
         },
         ne: a.ne,
+        image_side: a.image_side,
         seed: a.seed,
         created: a.created.unwrap_or_else(init::today_utc),
     };

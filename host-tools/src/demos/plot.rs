@@ -8,17 +8,12 @@
 //! with the run's number, environment and ρ.
 
 use super::{Demo, DemoError};
+use crate::figure::style::{FAMILY, run_colour};
 use crate::figure::{self, EndMark, FigureError, Line, Panel};
-use crate::task::{Shape, Task};
+use crate::task::Task;
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
 use std::path::Path;
-use std::sync::OnceLock;
 
-/// DejaVu Sans (see `host-tools/assets/DejaVuSans-LICENSE.txt`).
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-/// The family name the embedded font is registered under.
-pub(crate) const FAMILY: &str = "sans-serif";
 /// Panel width in pixels; the height adds the caption so the map itself is square.
 const PANEL: u32 = 300;
 /// Caption height in a panel.
@@ -27,57 +22,6 @@ const CAPTION: u32 = 24;
 const COLS: usize = 8;
 /// Panels drawn at most (the first ones; the title says how many there are).
 pub const MAX_PANELS: usize = 96;
-
-/// Registers the embedded font once; whether it loaded.
-pub(crate) fn font_registered() -> bool {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok())
-}
-
-/// A colour per run: evenly spaced hues, darkened for contrast on white.
-pub(crate) fn run_colour(i: usize) -> RGBColor {
-    let h = (i as f64 * 0.618_034) % 1.0;
-    let (r, g, b) = hsv(h, 0.85, 0.75);
-    RGBColor(r, g, b)
-}
-
-fn hsv(h: f64, s: f64, v: f64) -> (u8, u8, u8) {
-    let k = |n: f64| {
-        let k = (n + h * 6.0) % 6.0;
-        v - v * s * k.min(4.0 - k).clamp(0.0, 1.0)
-    };
-    let c = |x: f64| (x * 255.0).round().clamp(0.0, 255.0) as u8;
-    (c(k(5.0)), c(k(3.0)), c(k(1.0)))
-}
-
-/// The outline of `shape` as a polygon in world coordinates.
-pub(crate) fn outline(shape: &Shape) -> Vec<(f64, f64)> {
-    match *shape {
-        Shape::Disc { centre, radius } => (0..96)
-            .map(|k| {
-                let t = std::f64::consts::TAU * k as f64 / 96.0;
-                (
-                    centre[0] as f64 + radius as f64 * libm::cos(t),
-                    centre[1] as f64 + radius as f64 * libm::sin(t),
-                )
-            })
-            .collect(),
-        Shape::Box { lo, hi } => {
-            let (a, b, c, d) = (lo[0] as f64, lo[1] as f64, hi[0] as f64, hi[1] as f64);
-            vec![(a, b), (c, b), (c, d), (a, d)]
-        }
-    }
-}
-
-/// Fill colour of a region by its role in the task's `[driver]` (or grey).
-pub(crate) fn region_colour(task: &Task, i: usize) -> RGBColor {
-    match task.driver() {
-        Some(r) if r.cover == i => RGBColor(120, 160, 235),
-        Some(r) if r.avoid == i => RGBColor(230, 110, 100),
-        Some(r) if r.goal == i => RGBColor(110, 200, 120),
-        _ => RGBColor(170, 170, 170),
-    }
-}
 
 /// Draws `demos` of `task` as small multiples into the PNG file `out`.
 pub fn plot(task: &Task, demos: &[Demo], out: &Path) -> Result<(), DemoError> {

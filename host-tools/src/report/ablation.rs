@@ -364,7 +364,7 @@ fn path_panels(
                 .iter()
                 .enumerate()
                 .map(|(i, r)| Line {
-                    colour: crate::demos::plot::run_colour(i),
+                    colour: crate::figure::style::run_colour(i),
                     states: r.runs[0].states.clone(),
                     end: EndMark::Colour,
                 })

@@ -92,9 +92,11 @@ pub fn env_values(info: &EnvInfo, args: &[EnvArg]) -> Result<Vec<f32>, WeightsEr
     }
     if named == 0 {
         if args.len() != n {
+            let usage: Vec<String> = info.names.iter().map(|m| format!("{m}=VALUE")).collect();
             return Err(WeightsError(format!(
-                "--env: the environment has {n} parameter(s) ({list}), {} given",
-                args.len()
+                "--env: the environment has {n} parameter(s) ({list}), {} given: pass --env {}",
+                args.len(),
+                usage.join(",")
             )));
         }
         return Ok(args.iter().map(|a| a.value).collect());

@@ -11,7 +11,7 @@
 
 mod inputs;
 
-pub use inputs::{EnvArg, EnvInfo, parse_env_arg};
+pub use inputs::{EnvArg, EnvInfo, encoder_input, env_info, env_values, parse_env_arg};
 
 use crate::closed_loop::{NoProbe, Start, StrategyKind, check_samples, on_worker_stack};
 use crate::registry::{

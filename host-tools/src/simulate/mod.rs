@@ -16,15 +16,13 @@
 //! encoder over the 4 × 480 × 480 environment image), since this command reproduces the
 //! paper's evaluation; `--weights weights/coverage-h32.tfw` runs the MCU-size one.
 
-pub mod baseline;
-pub mod lbfgs;
 pub mod plot;
 pub mod stats;
 mod trials;
 
 pub use stats::{StrategySummary, Timing, TimingSummary};
 
-use crate::closed_loop::{ALL_STRATEGIES, StrategyKind};
+pub use crate::closed_loop::{ALL_STRATEGIES, StrategyKind};
 use crate::table::Table;
 use crate::task::{Env, Task};
 use crate::tfw::{TfwFile, WeightsError};

@@ -2,7 +2,7 @@
 //! and the step-time distribution of every strategy.
 
 use super::{Simulation, StrategyKind, TrialResult, stats};
-use crate::figure::{self, EndMark, FigureError, Line, Panel};
+use crate::figure::{self, EndMark, FigureError, Line, MapLook, Panel};
 use crate::task::Task;
 use std::path::{Path, PathBuf};
 
@@ -106,15 +106,31 @@ pub fn write_plots(sim: &Simulation, task: &Task, dir: &Path) -> Result<Vec<Path
     let cols = ps.len().clamp(1, 4);
     let rows = ps.len().div_ceil(cols).max(1);
     let traj = dir.join("trajectories.png");
-    figure::png(&traj, (cols as u32 * 320, rows as u32 * 340 + 70), |root| {
-        let body = figure::titled(
-            root,
-            &format!("{} — first {} of {n} trials", sim.weights, ps.len()),
-        )?;
-        let (top, maps) = body.split_vertically(30);
-        figure::legend(&top, &legend(&sim.strategies))?;
-        figure::map_grid(&maps, task, &ps, cols)
-    })?;
+    // Axes in metres, a legend for the strategies and one for the regions; paths nested
+    // (first strategy widest) so strategies with the same trajectory all show.
+    let look = MapLook {
+        axes: true,
+        nested: true,
+    };
+    figure::png(
+        &traj,
+        (cols as u32 * 340, rows as u32 * 370 + 100),
+        |root| {
+            let body = figure::titled(
+                root,
+                &format!(
+                    "{} — first {} of {n} trials (paths drawn first are wider)",
+                    sim.weights,
+                    ps.len()
+                ),
+            )?;
+            let (top, maps) = body.split_vertically(60);
+            let (strategies, regions) = top.split_vertically(30);
+            figure::legend(&strategies, &legend(&sim.strategies))?;
+            figure::legend(&regions, &figure::region_legend(task))?;
+            figure::map_grid_with(&maps, task, &ps, cols, look)
+        },
+    )?;
     let rho = dir.join("robustness.png");
     figure::png(&rho, (900, 560), |root| {
         let body = figure::titled(

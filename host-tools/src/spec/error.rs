@@ -134,7 +134,10 @@ impl fmt::Display for SpecErrorKind {
                 "`{name}` is already defined (at {first_line}:{first_col})"
             ),
             SpecErrorKind::KeywordAsName { name } => {
-                write!(f, "`{name}` is a keyword (F, G, U) and cannot be defined")
+                write!(
+                    f,
+                    "`{name}` is a keyword (F, G, U, eventually, always, until, implies) and cannot be defined"
+                )
             }
             SpecErrorKind::DefinitionAsSignal { name } => write!(
                 f,

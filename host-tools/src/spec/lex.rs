@@ -7,7 +7,8 @@ use tfstl::stl::Cmp;
 /// What a token is.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum Tok {
-    /// A name (signal, definition, or a keyword `F`/`G`/`U` — the parser tells them apart).
+    /// A name (signal, definition, or a keyword such as `F` or `until` — the parser tells them
+    /// apart).
     Ident,
     /// A number as written (parsed where its meaning is known: threshold or interval bound).
     Number,

@@ -1,15 +1,18 @@
 //! Recursive-descent parser: spec text → definitions → one [`Formula`] in postfix order.
 //!
-//! Grammar (tightest first: unary `!` `F` `G`, then `U`, `&`, `|`, `->`):
+//! Grammar (tightest first: unary `!` `F` `G`, then `U`, `&`, `|`, `->`; the user-facing
+//! reference is `docs/spec.md`):
 //! ```text
 //! spec    := (name '=' implies (';' | line break))* implies ';'*
-//! implies := or ('->' implies)?            right-associative
+//! implies := or (IMPLIES implies)?         right-associative
 //! or      := and ('|' and)*                left-associative
 //! and     := until ('&' until)*            left-associative
-//! until   := unary ('U' interval? unary)*  left-associative
-//! unary   := '!' unary | ('F' | 'G') interval? unary | primary
+//! until   := unary (UNTIL interval? unary)*  left-associative
+//! unary   := '!' unary | (EVENTUALLY | ALWAYS) interval? unary | primary
 //! primary := '(' implies ')' | name OP number | defined-name
 //! interval:= '[' int ',' (int | 'inf') ']'
+//! IMPLIES := '->' | 'implies'        UNTIL  := 'U' | 'until'
+//! EVENTUALLY := 'F' | 'eventually'   ALWAYS := 'G' | 'always'
 //! ```
 //! Definitions are parsed into a small tree and expanded inline where they are used, so every
 //! use copies the subtree (the formula is a tree, not a DAG).
@@ -128,8 +131,13 @@ struct Parser<'s, 'n> {
     cap: usize,
 }
 
+/// The operator keywords: the symbols `F`, `G`, `U` and the words other STL tools use for
+/// them and for `->`.
 fn is_keyword(s: &str) -> bool {
-    matches!(s, "F" | "G" | "U")
+    matches!(
+        s,
+        "F" | "G" | "U" | "eventually" | "always" | "until" | "implies"
+    )
 }
 
 impl Parser<'_, '_> {
@@ -178,6 +186,11 @@ impl Parser<'_, '_> {
 
     fn at_keyword(&self, k: &str) -> bool {
         matches!(self.peek(), Some(t) if t.tok == Tok::Ident && self.text(t) == k)
+    }
+
+    /// At `->` or the keyword `implies`.
+    fn at_implies(&self) -> bool {
+        self.peek_tok() == Some(Tok::Arrow) || self.at_keyword("implies")
     }
 
     fn line_col(&self, pos: usize) -> String {
@@ -288,7 +301,7 @@ impl Parser<'_, '_> {
     fn implies(&mut self) -> Result<Expr, SpecError> {
         let mut operands = vec![self.or()?];
         let mut arrows = Vec::new();
-        while self.peek_tok() == Some(Tok::Arrow) {
+        while self.at_implies() {
             arrows.push(self.pos());
             self.i += 1;
             operands.push(self.or()?);
@@ -334,7 +347,7 @@ impl Parser<'_, '_> {
 
     fn until(&mut self) -> Result<Expr, SpecError> {
         let mut lhs = self.unary()?;
-        while self.at_keyword("U") {
+        while self.at_keyword("U") || self.at_keyword("until") {
             let pos = self.pos();
             self.i += 1;
             let iv = self.interval()?;
@@ -353,8 +366,8 @@ impl Parser<'_, '_> {
             let kids = a.size;
             return self.mk(pos, Kind::Not(Box::new(a)), kids);
         }
-        let always = self.at_keyword("G");
-        if always || self.at_keyword("F") {
+        let always = self.at_keyword("G") || self.at_keyword("always");
+        if always || self.at_keyword("F") || self.at_keyword("eventually") {
             self.i += 1;
             let iv = self.interval()?;
             let a = self.nested(pos, Self::unary)?;

@@ -61,7 +61,7 @@ pub fn train(opts: &TrainOptions, out: &mut dyn Write) -> Result<Outcome, TrainE
         )
         .map_err(|e| {
             let m = e.0.strip_prefix("unsupported ").unwrap_or(&e.0);
-            TrainError::Unsupported(m.to_owned())
+            TrainError::Unsupported(format!("[model] nh={}: {m}", shape.nh))
         })?
     });
     out.write_all(&lines)
