@@ -1,4 +1,5 @@
-//! Build script: puts `memory.x` on the linker path, copies the two blobs next to the build
+//! Build script: puts the board's `memory.x` (`boards/*/memory.x`, by the board feature) on
+//! the linker path, copies the two blobs next to the build
 //! outputs (so `include_bytes!` sees the one configured in `tfstl_episodes::fixed`, or the
 //! `TFSTL_FW_BLOB_H32` / `TFSTL_FW_BLOB_H128` override), and runs the firmware's episodes on
 //! the host with the same runtime code to write the expected hashes the firmware checks.
@@ -88,9 +89,18 @@ fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("OUT_DIR"));
     let manifest = PathBuf::from(env::var_os("CARGO_MANIFEST_DIR").expect("manifest dir"));
     let root = manifest.parent().expect("repository root").to_path_buf();
-    fs::write(out.join("memory.x"), include_bytes!("memory.x")).expect("write memory.x");
+    let board = if env::var_os("CARGO_FEATURE_NETDUINOPLUS2").is_some() {
+        "netduinoplus2"
+    } else if env::var_os("CARGO_FEATURE_STM32F4").is_some() {
+        "stm32f4"
+    } else {
+        "mps2"
+    };
+    let memory = manifest.join("boards").join(board).join("memory.x");
+    fs::copy(&memory, out.join("memory.x"))
+        .unwrap_or_else(|e| panic!("copy {}: {e}", memory.display()));
     println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed={}", memory.display());
     println!("cargo:rerun-if-changed=build.rs");
     let h32 = blob_path(&root, fixed::h32::BLOB, "TFSTL_FW_BLOB_H32");
     let h128 = blob_path(&root, fixed::h128::BLOB, "TFSTL_FW_BLOB_H128");

@@ -4,11 +4,16 @@
 //! seeded control disturbance, calls the controller once per step (bracketed by a [`Probe`],
 //! which the firmware uses to count instructions and the host to time), and folds every state
 //! and control into an FNV-1a hash of their bits. Equal hashes on x86-64 and thumbv7em mean
-//! bit-identical trajectories. [`fixed`] holds the episode sets the firmware runs.
+//! bit-identical trajectories. [`fixed`] holds the episode sets the firmware runs, [`line`] the
+//! text of the firmware's output lines.
 #![no_std]
+
+#[cfg(feature = "std")]
+extern crate std;
 
 pub mod fixed;
 mod hash;
+pub mod line;
 
 pub use hash::Fnv1a;
 

@@ -2,24 +2,36 @@
 //! finish`] prints `N passed, N failed` and exits QEMU with status 1 if anything failed, so
 //! `cargo test` (through the QEMU runner) fails.
 
-use cortex_m_semihosting::hprintln;
+use crate::board::{Active, Board};
+use crate::outln;
 
 /// A running suite.
 pub struct Suite {
     name: &'static str,
     passed: u32,
     failed: u32,
+    _board: Active,
 }
 
 impl Suite {
-    /// Starts suite `name` (paints the stack, so [`Suite::finish`] can report its peak).
+    /// Starts suite `name`: brings the board up (its console) and paints the stack, so
+    /// [`Suite::finish`] can report its peak.
     pub fn new(name: &'static str) -> Self {
         crate::stack::paint();
-        hprintln!("suite {} (thumbv7em-none-eabihf under QEMU)", name);
+        let Some(p) = cortex_m::Peripherals::take() else {
+            crate::board::exit(false)
+        };
+        let board = Active::start(p);
+        outln!(
+            "suite {} (thumbv7em-none-eabihf, {})",
+            name,
+            board.describe().name
+        );
         Suite {
             name,
             passed: 0,
             failed: 0,
+            _board: board,
         }
     }
 
@@ -27,10 +39,10 @@ impl Suite {
     pub fn check(&mut self, name: &str, ok: bool) {
         if ok {
             self.passed += 1;
-            hprintln!("test {}::{} ... ok", self.name, name);
+            outln!("test {}::{} ... ok", self.name, name);
         } else {
             self.failed += 1;
-            hprintln!("test {}::{} ... FAILED", self.name, name);
+            outln!("test {}::{} ... FAILED", self.name, name);
         }
     }
 
@@ -38,7 +50,7 @@ impl Suite {
     pub fn close(&mut self, name: &str, got: f32, want: f32, tol: f32) {
         let ok = got.is_finite() && want.is_finite() && (got - want).abs() <= tol;
         if !ok {
-            hprintln!(
+            outln!(
                 "  {}: got {:#010x} want {:#010x} (|diff| > tol {:#010x})",
                 name,
                 got.to_bits(),
@@ -77,19 +89,19 @@ impl Suite {
             }
         }
         if !ok {
-            hprintln!("  {}: worst element {} of {}", name, worst, analytic.len());
+            outln!("  {}: worst element {} of {}", name, worst, analytic.len());
         }
         self.check(name, ok);
     }
 
     /// Prints the totals and exits (status 0 only when nothing failed).
     pub fn finish(self) -> ! {
-        hprintln!(
+        outln!(
             "stack peak={} size={}",
             crate::stack::peak(),
             crate::stack::size()
         );
-        hprintln!("{} passed, {} failed", self.passed, self.failed);
+        outln!("{} passed, {} failed", self.passed, self.failed);
         crate::board::exit(self.failed == 0 && self.passed > 0)
     }
 }

@@ -1,33 +1,23 @@
 //! The closed-loop binaries: decode the embedded blob, run the fixed episodes of
-//! [`tfstl_episodes::fixed`] with the plant simulated on-device, print per step the
-//! instructions of `Controller::step` and per episode the robustness and the trajectory hash,
-//! compare them with the host's (computed by the build script), report peak stack use, and
-//! exit with status 0 only when everything matched.
+//! [`tfstl_episodes::fixed`] with the plant simulated on-device, print per step what
+//! `Controller::step` took (cycles or instructions, whatever the board counts) and per episode
+//! the robustness and the trajectory hash, compare them with the host's (computed by the build
+//! script), report peak stack use, and exit with status 0 only when everything matched.
 //!
-//! Output lines (parsed by `tfstl verify-latency --qemu`):
-//!
-//! ```text
-//! fw variant=h32 nh=32 ne=16 blob_bytes=44312 episodes=7
-//! fpu cpacr=0x00f00000 fpscr=0x00000000 ok
-//! decode instr=… ok
-//! transpose ok                  (NH = 128: the backward's transposed w_hh attached)
-//! episode 0 strategy=tf m=1 steps=55 x_cov_milli=2500
-//! step 0 t=0 instr=… adapt=0
-//! result 0 hash=0x… rho=0x… rho_milli=… max_adapt=… expected_hash=0x… ok
-//! stack peak=… boot=… loop=… size=…
-//! summary episodes=7 failed=0 ok
-//! ```
+//! The output lines are [`tfstl_episodes::line`]'s (which `tfstl verify-latency --qemu`
+//! parses): `fw`, `board`, `fpu`, `decode`, `transpose` (NH = 128), then per episode
+//! `episode`, one `step` per control step and `result`, then `stack` and `summary`.
 
-use crate::Expected;
-use crate::board::{Clock, FpuState};
-use cortex_m_semihosting::hprintln;
+use crate::board::{Active, Board, FpuState};
+use crate::{Expected, outln};
 use static_cell::StaticCell;
 use tfstl::controller::StepError;
 use tfstl::encoder::MlpEncoder;
 use tfstl::model::{NX, ResetError};
 use tfstl::nn::Lstm;
 use tfstl_episodes::fixed::{CAP, FwModel, FwScratch, FwState, NP, NS, NT};
-use tfstl_episodes::{Episode, EpisodeError, Probe, StepInfo, StrategyName, run_episode};
+use tfstl_episodes::line::{self, EpisodeOutcome, Outcome, milli};
+use tfstl_episodes::{Episode, EpisodeError, Probe, StepInfo, run_episode};
 
 /// One firmware variant: its name, blob, episodes and the host's results for them.
 pub struct Variant {
@@ -41,35 +31,40 @@ pub struct Variant {
     pub expected: &'static [Expected],
 }
 
-/// Counts the instructions of each controller step and prints them.
-struct StepCounter<'c> {
-    clock: &'c Clock,
+/// Counts each controller step and prints it.
+struct StepCounter<'b> {
+    board: &'b Active,
     start: u64,
 }
 
 impl Probe for StepCounter<'_> {
     fn before_step(&mut self, _t: u16) {
-        self.start = self.clock.ticks();
+        self.start = self.board.now();
     }
 
     fn after_step(&mut self, info: &StepInfo) {
-        let end = self.clock.ticks();
-        let instr = Clock::instructions(self.start, end);
-        let adapt = info.report.adapt.map_or(0, |a| a.steps);
-        hprintln!("step t={} instr={} adapt={}", info.t, instr, adapt);
+        let end = self.board.now();
+        outln!(
+            "{}",
+            line::Step {
+                t: info.t,
+                count: self.board.count(self.start, end),
+                adapt: info.report.adapt.map_or(0, |a| a.steps),
+            }
+        );
     }
 }
 
 /// An episode error without its float fields: `StateError`'s `Display` prints values, which
-/// would link the float formatter (~19 KB of flash) for an error message.
-struct EpisodeErrorLine<'e>(&'e EpisodeError);
+/// would link the float formatter for an error message.
+struct EpisodeErrorLine(EpisodeError);
 
-impl core::fmt::Display for EpisodeErrorLine<'_> {
+impl core::fmt::Display for EpisodeErrorLine {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         // Every arm spelled out: delegating to a `Display` that can reach `StateError` would
         // link the float formatter even if that arm never runs.
         const BAD_STATE: &str = "bad state (not finite or out of range)";
-        match self.0 {
+        match &self.0 {
             EpisodeError::Reset(ResetError::State(_)) => write!(f, "reset: {BAD_STATE}"),
             EpisodeError::Reset(ResetError::Environment(e)) => write!(f, "reset: {e}"),
             EpisodeError::Reset(_) => f.write_str("reset failed"),
@@ -83,14 +78,6 @@ impl core::fmt::Display for EpisodeErrorLine<'_> {
             EpisodeError::Robustness(e) => write!(f, "robustness: {e}"),
             _ => f.write_str("episode failed"),
         }
-    }
-}
-
-fn milli(v: f32) -> i64 {
-    if v.is_finite() {
-        (v * 1000.0) as i64
-    } else {
-        i64::MIN
     }
 }
 
@@ -121,91 +108,113 @@ pub fn run<
     crate::stack::paint();
     let mut ok = true;
     let Some(p) = cortex_m::Peripherals::take() else {
-        hprintln!("error peripherals taken");
         crate::board::exit(false)
     };
-    let clock = Clock::start(p.SYST);
-    hprintln!(
-        "fw variant={} nh={} ne={} blob_bytes={} episodes={}",
-        v.name,
-        NH,
-        NE,
-        v.blob.len(),
-        v.episodes.len()
-    );
     let fpu = FpuState::read(&p.SCB);
-    let fpu_ok = fpu.ieee();
-    ok &= fpu_ok;
-    hprintln!(
-        "fpu cpacr={:#010x} fpscr={:#010x} {}",
-        fpu.cpacr,
-        fpu.fpscr,
-        if fpu_ok { "ok" } else { "FAILED" }
+    let board = Active::start(p);
+    outln!(
+        "{}",
+        line::Firmware {
+            variant: v.name,
+            nh: NH as u32,
+            ne: NE as u32,
+            blob_bytes: v.blob.len() as u32,
+            episodes: v.episodes.len() as u32,
+        }
     );
-    let model = decode_into(v.blob, attach, model, &clock);
+    outln!("{}", board.describe());
+    ok &= fpu.ieee();
+    outln!("{}", fpu.line());
+    let model = decode_into(v.blob, attach, model, &board);
     // Stack of start-up and decoding, then paint again for the control loop alone.
     let boot_stack = crate::stack::peak();
     crate::stack::paint();
     if v.expected.len() != v.episodes.len() {
-        hprintln!("error expected results for {} episodes", v.expected.len());
+        outln!(
+            "{}",
+            line::Error(ExpectedCount(v.expected.len(), v.episodes.len()))
+        );
         ok = false;
     }
-    let mut failed = 0usize;
+    let mut failed = 0u32;
     for (i, ep) in v.episodes.iter().enumerate() {
-        hprintln!(
-            "episode {} strategy={} m={} steps={} x_cov_milli={}",
-            i,
-            StrategyName(ep.strategy),
-            ep.samples,
-            ep.steps,
-            milli(ep.x_cov)
+        outln!(
+            "{}",
+            line::EpisodeStart {
+                index: i as u32,
+                strategy: ep.strategy,
+                samples: ep.samples,
+                steps: ep.steps,
+                x_cov_milli: milli(ep.x_cov),
+            }
         );
         let mut probe = StepCounter {
-            clock: &clock,
+            board: &board,
             start: 0,
         };
-        match episode(model, ep, scratch, st, &mut probe) {
+        let outcome = match episode(model, ep, scratch, st, &mut probe) {
             Ok(r) => {
                 let want = v.expected.get(i);
-                let same = want.is_some_and(|w| {
+                let matched = want.is_some_and(|w| {
                     w.hash == r.hash && w.rho_bits == r.rho.to_bits() && w.max_adapt == r.max_adapt
                 });
-                hprintln!(
-                    "result {} hash={:#018x} rho={:#010x} rho_milli={} max_adapt={} expected_hash={:#018x} {}",
-                    i,
-                    r.hash,
-                    r.rho.to_bits(),
-                    milli(r.rho),
-                    r.max_adapt,
-                    want.map_or(0, |w| w.hash),
-                    if same { "ok" } else { "MISMATCH" }
-                );
-                if !same {
-                    failed += 1;
-                }
+                EpisodeOutcome::Ran(line::Ran {
+                    hash: r.hash,
+                    rho_bits: r.rho.to_bits(),
+                    max_adapt: r.max_adapt,
+                    expected_hash: want.map_or(0, |w| w.hash),
+                    matched,
+                })
             }
-            Err(e) => {
-                hprintln!("result {} FAILED {}", i, EpisodeErrorLine(&e));
-                failed += 1;
-            }
+            Err(e) => EpisodeOutcome::Failed(EpisodeErrorLine(e)),
+        };
+        if !matches!(
+            outcome,
+            EpisodeOutcome::Ran(line::Ran { matched: true, .. })
+        ) {
+            failed += 1;
         }
+        outln!(
+            "{}",
+            line::EpisodeEnd {
+                index: i as u32,
+                outcome,
+            }
+        );
     }
     ok &= failed == 0;
     let loop_stack = crate::stack::peak();
-    hprintln!(
-        "stack peak={} boot={} loop={} size={}",
-        boot_stack.max(loop_stack),
-        boot_stack,
-        loop_stack,
-        crate::stack::size()
+    outln!(
+        "{}",
+        line::Stack {
+            peak: boot_stack.max(loop_stack) as u32,
+            boot: boot_stack as u32,
+            control_loop: loop_stack as u32,
+            size: crate::stack::size() as u32,
+        }
     );
-    hprintln!(
-        "summary episodes={} failed={} {}",
-        v.episodes.len(),
-        failed,
-        if ok { "ok" } else { "FAILED" }
+    outln!(
+        "{}",
+        line::Summary {
+            episodes: v.episodes.len() as u32,
+            failed,
+            ok,
+        }
     );
     crate::board::exit(ok)
+}
+
+/// `expected results for N episodes, the variant runs M`.
+struct ExpectedCount(usize, usize);
+
+impl core::fmt::Display for ExpectedCount {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "expected results for {} episodes, the variant runs {}",
+            self.0, self.1
+        )
+    }
 }
 
 /// Decodes the blob straight into the model's `static` (its own frame, not the loop's), then
@@ -219,29 +228,55 @@ fn decode_into<
     blob: &'static [u8],
     attach: A,
     model: &'static StaticCell<FwModel<'static, NH, NE>>,
-    clock: &Clock,
+    board: &Active,
 ) -> &'static FwModel<'static, NH, NE> {
-    let t0 = clock.ticks();
+    let t0 = board.now();
     let decoded = tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(blob);
-    let instr = Clock::instructions(t0, clock.ticks());
+    let count = board.count(t0, board.now());
     let mut m = match decoded {
         Ok(d) => {
-            hprintln!("decode instr={} ok", instr);
+            outln!(
+                "{}",
+                line::Decode::<&str> {
+                    count,
+                    outcome: Outcome::Ok
+                }
+            );
             d.model
         }
-        Err(e) => {
-            hprintln!("decode FAILED {}", e);
+        Err(_) => {
+            // No `BlobError` message: its `Display` costs over a kilobyte of flash, and the
+            // build script decoded these bytes with the same code, so the image is damaged.
+            outln!(
+                "{}",
+                line::Decode {
+                    count,
+                    outcome: Outcome::Failed(
+                        "the blob the build script decoded does not decode here"
+                    )
+                }
+            );
             crate::board::exit(false)
         }
     };
     match attach(m.policy.lstm) {
         Ok(None) => {}
         Ok(Some(l)) => {
-            hprintln!("transpose ok");
+            outln!(
+                "{}",
+                line::Transpose::<&str> {
+                    outcome: Outcome::Ok
+                }
+            );
             m.policy.lstm = l;
         }
         Err(e) => {
-            hprintln!("transpose FAILED {}", e);
+            outln!(
+                "{}",
+                line::Transpose {
+                    outcome: Outcome::Failed(e)
+                }
+            );
             crate::board::exit(false)
         }
     }

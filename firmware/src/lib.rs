@@ -1,6 +1,7 @@
-//! tfstl on an emulated Cortex-M4F (QEMU `mps2-an386`): board support (semihosting output and
-//! exit, a SysTick instruction counter, FPU check, stack painting), the closed-loop episode
-//! runner of the `closed-loop-h*` binaries, and a minimal on-target test harness.
+//! tfstl on a Cortex-M4F/M7: the board layer ([`board`]: QEMU's `mps2-an386` and `mps2-an500`,
+//! the STM32F405/407 and QEMU's model of it; console, clocks, step counter, exit), the FPU
+//! check, stack painting, the closed-loop episode runner of the `closed-loop-h*` binaries, and
+//! a minimal on-target test harness.
 //!
 //! Everything mutable lives in `static`s owned by the binaries (`static_cell`), so nothing big
 //! is on the stack and the footprint is visible in the ELF.
@@ -49,8 +50,20 @@ pub mod expected {
     include!(concat!(env!("OUT_DIR"), "/expected.rs"));
 }
 
+/// A panic as one line: `at FILE:LINE:COL: MESSAGE`.
+struct PanicLine<'a>(&'a core::panic::PanicInfo<'a>);
+
+impl core::fmt::Display for PanicLine<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        if let Some(l) = self.0.location() {
+            write!(f, "at {}:{}:{}: ", l.file(), l.line(), l.column())?;
+        }
+        write!(f, "{}", self.0.message())
+    }
+}
+
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
-    cortex_m_semihosting::hprintln!("PANIC {}", info);
+    outln!("{}", tfstl_episodes::line::Panic(PanicLine(info)));
     board::exit(false)
 }

@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use tfstl_tools::Outcome;
 use tfstl_tools::latency::host::{self, HostOptions};
-use tfstl_tools::latency::qemu::{self, QemuOptions};
+use tfstl_tools::latency::qemu::{self, FwBoard, QemuOptions};
 use tfstl_tools::latency::{LatencyError, parse_strategies};
 
 #[derive(Args)]
@@ -44,6 +44,10 @@ pub struct LatencyArgs {
     /// QEMU: the firmware workspace.
     #[arg(long, value_name = "DIR")]
     firmware: Option<PathBuf>,
+    /// QEMU: the board to build for (mps2-an386: Cortex-M4F; stm32f4: the STM32F405/407
+    /// build, run under QEMU netduinoplus2; mps2-an500: a Cortex-M7 build).
+    #[arg(long, default_value = "mps2-an386")]
+    board: String,
     /// QEMU: cargo features of the firmware build, comma-separated (`h128-full-gates`: the
     /// NH = 128 tape keeps every step's gates, for a part with at least 162 KiB of RAM).
     #[arg(long, value_name = "LIST", default_value = "")]
@@ -133,6 +137,7 @@ pub fn run(a: LatencyArgs, out: &mut dyn Write) -> Result<Outcome> {
         let r = qemu::run(&QemuOptions {
             weights: a.weights,
             firmware: a.firmware.unwrap_or_else(default_firmware),
+            board: FwBoard::parse(&a.board)?,
             features,
             strategies,
             samples: a.samples,

@@ -1,11 +1,10 @@
 //! Instruction counts of the kernels under one controller step (NH = 128 blob): where the
-//! time of an adapting step goes on the M4F. Prints `kernel NAME instr=N` lines.
+//! time of an adapting step goes. Prints `kernel NAME instr=N` (or `cycles=N`) lines.
 #![no_std]
 #![no_main]
 
 use core::hint::black_box;
 use cortex_m_rt::entry;
-use cortex_m_semihosting::hprintln;
 use static_cell::ConstStaticCell;
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::MlpEncoder;
@@ -15,7 +14,8 @@ use tfstl::rollout::{GateTape, Grads, Rollout, Start, Tape};
 use tfstl_episodes::fixed::h128::{CKPT, GATE_STEPS, NE, NH, SEG};
 use tfstl_episodes::fixed::{CAP, N, NP, NS, NT, T};
 use tfstl_firmware::blobs;
-use tfstl_firmware::board::Clock;
+use tfstl_firmware::board::{Active, Board};
+use tfstl_firmware::outln;
 
 static TAPE: ConstStaticCell<Tape<4, 2, NH, T, N>> = ConstStaticCell::new(Tape::new());
 static GX: ConstStaticCell<[[f32; 4]; N]> = ConstStaticCell::new([[0.0; 4]; N]);
@@ -30,14 +30,15 @@ fn seed_adjoints(gx: &mut [[f32; 4]; N]) {
     }
 }
 
-/// Instructions of `f`, run `reps` times, per run.
-fn count(clock: &Clock, name: &str, reps: u32, mut f: impl FnMut()) {
-    let t0 = clock.ticks();
+/// What one run of `f` takes (cycles or instructions, as the board counts), over `reps` runs.
+fn count(board: &Active, name: &str, reps: u32, mut f: impl FnMut()) {
+    let t0 = board.now();
     for _ in 0..reps {
         f();
     }
-    let n = Clock::instructions(t0, clock.ticks()) / u64::from(reps);
-    hprintln!("kernel {} instr={}", name, n);
+    let mut c = board.count(t0, board.now());
+    c.n /= u64::from(reps);
+    outln!("kernel {} {}", name, c);
 }
 
 #[entry]
@@ -45,7 +46,7 @@ fn main() -> ! {
     let Some(p) = cortex_m::Peripherals::take() else {
         tfstl_firmware::board::exit(false)
     };
-    let clock = Clock::start(p.SYST);
+    let clock = Active::start(p);
     let Ok(d) =
         tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(&blobs::H128.0)
     else {

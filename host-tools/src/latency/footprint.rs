@@ -1,5 +1,6 @@
 //! Firmware footprint snapshots: `key value` lines committed next to the firmware
-//! (`firmware/footprint-h32.txt`), compared on every CI run so a regression shows up as a diff.
+//! (`firmware/footprint-h32.txt`, `firmware/footprint-stm32f4-h32.txt`), compared on every CI
+//! run so a regression shows up as a diff.
 
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -29,53 +30,6 @@ impl Footprint {
         ]
     }
 
-    /// The snapshot text for variant `variant`.
-    pub fn to_snapshot(&self, variant: &str) -> String {
-        let mut s = String::from(
-            "# tfstl firmware footprint; regenerate with\n\
-             # tfstl verify-latency --qemu --weights W --write-snapshot FILE\n",
-        );
-        let _ = writeln!(s, "variant {variant}");
-        for (k, v) in self.fields() {
-            let _ = writeln!(s, "{k} {v}");
-        }
-        s
-    }
-
-    /// Parses a snapshot; returns its variant and footprint.
-    pub fn parse(text: &str) -> Result<(String, Footprint), String> {
-        let mut variant = None;
-        let mut f = Footprint::default();
-        let mut seen = 0;
-        for (no, line) in text.lines().enumerate() {
-            let line = line.trim();
-            if line.is_empty() || line.starts_with('#') {
-                continue;
-            }
-            let (k, v) = line
-                .split_once(' ')
-                .ok_or_else(|| format!("line {}: expected `key value`", no + 1))?;
-            let v = v.trim();
-            let num = || {
-                v.parse::<u64>()
-                    .map_err(|_| format!("line {}: `{v}` is not a byte count", no + 1))
-            };
-            match k {
-                "variant" => variant = Some(v.to_owned()),
-                "flash_bytes" => (f.flash_bytes, seen) = (num()?, seen | 1),
-                "ram_static_bytes" => (f.ram_static_bytes, seen) = (num()?, seen | 2),
-                "stack_peak_bytes" => (f.stack_peak_bytes, seen) = (num()?, seen | 4),
-                _ => return Err(format!("line {}: unknown key `{k}`", no + 1)),
-            }
-        }
-        match (variant, seen) {
-            (Some(v), 7) => Ok((v, f)),
-            _ => Err(
-                "snapshot lacks variant, flash_bytes, ram_static_bytes or stack_peak_bytes".into(),
-            ),
-        }
-    }
-
     /// Compares with `snapshot`: lines `key snapshot → now (±%)` for every field, and whether
     /// any field grew by more than `tolerance` (a fraction, e.g. 0.02).
     pub fn compare(&self, snapshot: &Footprint, tolerance: f64) -> (Vec<String>, bool) {
@@ -102,6 +56,76 @@ impl Footprint {
     }
 }
 
+/// A committed snapshot: which variant on which board, and its footprint.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Snapshot {
+    /// `h32`, `h128`.
+    pub variant: String,
+    /// `mps2-an386` (also what a snapshot without a `board` line is), `stm32f4`, …
+    pub board: String,
+    /// What it occupies.
+    pub footprint: Footprint,
+}
+
+impl Snapshot {
+    /// The board of a snapshot that names none.
+    pub const DEFAULT_BOARD: &'static str = "mps2-an386";
+
+    /// The snapshot's text.
+    pub fn to_text(&self) -> String {
+        let mut s = String::from(
+            "# tfstl firmware footprint; regenerate with\n\
+             # tfstl verify-latency --qemu --board BOARD --weights W --write-snapshot FILE\n",
+        );
+        let _ = writeln!(s, "variant {}", self.variant);
+        let _ = writeln!(s, "board {}", self.board);
+        for (k, v) in self.footprint.fields() {
+            let _ = writeln!(s, "{k} {v}");
+        }
+        s
+    }
+
+    /// Parses a snapshot.
+    pub fn parse(text: &str) -> Result<Snapshot, String> {
+        let mut variant = None;
+        let mut board = None;
+        let mut f = Footprint::default();
+        let mut seen = 0;
+        for (no, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let (k, v) = line
+                .split_once(' ')
+                .ok_or_else(|| format!("line {}: expected `key value`", no + 1))?;
+            let v = v.trim();
+            let num = || {
+                v.parse::<u64>()
+                    .map_err(|_| format!("line {}: `{v}` is not a byte count", no + 1))
+            };
+            match k {
+                "variant" => variant = Some(v.to_owned()),
+                "board" => board = Some(v.to_owned()),
+                "flash_bytes" => (f.flash_bytes, seen) = (num()?, seen | 1),
+                "ram_static_bytes" => (f.ram_static_bytes, seen) = (num()?, seen | 2),
+                "stack_peak_bytes" => (f.stack_peak_bytes, seen) = (num()?, seen | 4),
+                _ => return Err(format!("line {}: unknown key `{k}`", no + 1)),
+            }
+        }
+        match (variant, seen) {
+            (Some(variant), 7) => Ok(Snapshot {
+                variant,
+                board: board.unwrap_or_else(|| Self::DEFAULT_BOARD.to_owned()),
+                footprint: f,
+            }),
+            _ => Err(
+                "snapshot lacks variant, flash_bytes, ram_static_bytes or stack_peak_bytes".into(),
+            ),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,8 +137,15 @@ mod tests {
             ram_static_bytes: 500,
             stack_peak_bytes: 100,
         };
-        let (v, g) = Footprint::parse(&f.to_snapshot("h32")).unwrap();
-        assert_eq!((v.as_str(), g), ("h32", f));
+        let snap = Snapshot {
+            variant: "h32".into(),
+            board: "stm32f4".into(),
+            footprint: f,
+        };
+        assert_eq!(Snapshot::parse(&snap.to_text()).unwrap(), snap);
+        // The committed mps2-an386 snapshots name no board.
+        let old = "variant h32\nflash_bytes 1\nram_static_bytes 2\nstack_peak_bytes 3\n";
+        assert_eq!(Snapshot::parse(old).unwrap().board, "mps2-an386");
         let bigger = Footprint {
             flash_bytes: 1030,
             ..f
@@ -123,7 +154,8 @@ mod tests {
         assert!(bigger.compare(&f, 0.02).1);
         let (lines, bad) = f.compare(&bigger, 0.02);
         assert!(!bad && lines[0].contains("smaller"));
-        assert!(Footprint::parse("variant h32\nflash_bytes 1\n").is_err());
-        assert!(Footprint::parse("variant h32\nflash_bytes x\n").is_err());
+        assert!(Snapshot::parse("variant h32\nflash_bytes 1\n").is_err());
+        assert!(Snapshot::parse("variant h32\nflash_bytes x\n").is_err());
+        assert!(Snapshot::parse("variant h32\nchip f4\n").is_err());
     }
 }

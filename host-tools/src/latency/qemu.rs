@@ -1,8 +1,9 @@
-//! QEMU latency: build and run the firmware (`cargo run --release` in `firmware/`) with the
-//! blob, parse its instruction counts, check its trajectories against the host bit for bit,
-//! and read its footprint from the ELF.
+//! QEMU latency: build and run the firmware (`cargo run --release` in `firmware/`, for one of
+//! its boards) with the blob, read its output lines (`tfstl_episodes::line`) with their cycle
+//! or instruction counts, check its trajectories against the host bit for bit, and read its
+//! footprint from the ELF.
 
-use super::footprint::Footprint;
+use super::footprint::{Footprint, Snapshot};
 use super::host::read_blob;
 use super::{LatencyError, Percentiles, sections};
 use crate::tfw::{lstm_pack, packed};
@@ -14,7 +15,74 @@ use tfstl::controller::Strategy;
 use tfstl::encoder::{MlpEncoder, MlpEncoderTape};
 use tfstl::weights::{AlignedBlob, decode, encoder_kind};
 use tfstl_episodes::fixed::{self, CAP, FwState, NP, NS, NT};
+use tfstl_episodes::line::{CounterKind, EpisodeOutcome, Run};
 use tfstl_episodes::{Episode, NoProbe, StrategyName, run_episode};
+
+/// A firmware board and the QEMU machine that runs it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FwBoard {
+    /// QEMU `mps2-an386`, Cortex-M4F (the firmware's default build).
+    Mps2An386,
+    /// The STM32F405/407 build, run under QEMU `netduinoplus2` (feature `netduinoplus2`).
+    Stm32f4,
+    /// QEMU `mps2-an500`, Cortex-M7 (feature `mps2-an500`, built for the M7).
+    Mps2An500,
+}
+
+impl FwBoard {
+    /// Every board, in `--board`'s order.
+    pub const ALL: [FwBoard; 3] = [FwBoard::Mps2An386, FwBoard::Stm32f4, FwBoard::Mps2An500];
+
+    /// The name `--board` takes, the firmware's `board name=` and the snapshot's `board`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FwBoard::Mps2An386 => "mps2-an386",
+            FwBoard::Stm32f4 => "stm32f4",
+            FwBoard::Mps2An500 => "mps2-an500",
+        }
+    }
+
+    /// The QEMU machine.
+    pub fn machine(self) -> &'static str {
+        match self {
+            FwBoard::Mps2An386 => "mps2-an386",
+            FwBoard::Stm32f4 => "netduinoplus2",
+            FwBoard::Mps2An500 => "mps2-an500",
+        }
+    }
+
+    /// The firmware feature that selects it (none: the default board).
+    fn feature(self) -> Option<&'static str> {
+        match self {
+            FwBoard::Mps2An386 => None,
+            FwBoard::Stm32f4 => Some("netduinoplus2"),
+            FwBoard::Mps2An500 => Some("mps2-an500"),
+        }
+    }
+
+    /// Its cargo configuration in the firmware workspace (QEMU runner, code generation); the
+    /// default board's is the workspace's own `.cargo/config.toml`.
+    fn config(self) -> Option<&'static str> {
+        match self {
+            FwBoard::Mps2An386 => None,
+            FwBoard::Stm32f4 => Some("boards/netduinoplus2/config.toml"),
+            FwBoard::Mps2An500 => Some("boards/mps2-an500/config.toml"),
+        }
+    }
+
+    /// Parses a `--board` value.
+    pub fn parse(s: &str) -> Result<FwBoard, LatencyError> {
+        FwBoard::ALL
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| {
+                LatencyError::Usage(format!(
+                    "--board: unknown board `{s}` (expected {})",
+                    FwBoard::ALL.map(FwBoard::name).join(", ")
+                ))
+            })
+    }
+}
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -23,13 +91,16 @@ pub struct QemuOptions {
     pub weights: PathBuf,
     /// The firmware workspace.
     pub firmware: PathBuf,
+    /// The board to build for and the QEMU machine to run it on.
+    pub board: FwBoard,
     /// Cargo features of the firmware build (e.g. `h128-full-gates`).
     pub features: Vec<String>,
     /// Strategies whose steps count (episodes of other strategies are still checked).
     pub strategies: Vec<Strategy>,
     /// Only TF* episodes with this `M` count (default: all).
     pub samples: Option<u16>,
-    /// Core clock in MHz for the time conversion.
+    /// Core clock in MHz for converting instructions to time (cycles are converted at the
+    /// clock the firmware reports).
     pub mhz: f64,
     /// Cycles per instruction assumed (1 = lower bound).
     pub cpi: f64,
@@ -47,92 +118,6 @@ pub struct QemuOptions {
     pub tolerance: f64,
 }
 
-/// One episode as the firmware reported it.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct FwEpisode {
-    /// Strategy name.
-    pub strategy: String,
-    /// `M`.
-    pub samples: u16,
-    /// Steps.
-    pub steps: u16,
-    /// `(t, instructions, adaptation steps)` per step.
-    pub step: Vec<(u16, u64, u8)>,
-    /// Trajectory hash.
-    pub hash: Option<u64>,
-    /// Robustness bits.
-    pub rho_bits: Option<u32>,
-    /// The firmware's own check against the build-time host results.
-    pub fw_ok: bool,
-}
-
-/// The firmware's output, parsed.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct FwRun {
-    /// Variant name.
-    pub variant: String,
-    /// FPU configured for IEEE arithmetic.
-    pub fpu_ok: bool,
-    /// Instructions to decode the blob.
-    pub decode_instr: Option<u64>,
-    /// Episodes.
-    pub episodes: Vec<FwEpisode>,
-    /// Peak stack (bytes).
-    pub stack_peak: Option<u64>,
-    /// The firmware's summary line said ok.
-    pub summary_ok: bool,
-}
-
-fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    line.split_whitespace()
-        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
-}
-
-fn num<T: std::str::FromStr>(line: &str, key: &str) -> Option<T> {
-    field(line, key)?.parse().ok()
-}
-
-fn hex(line: &str, key: &str) -> Option<u64> {
-    u64::from_str_radix(field(line, key)?.strip_prefix("0x")?, 16).ok()
-}
-
-/// Parses the firmware's semihosting output (see `firmware/src/closed_loop.rs`).
-pub fn parse_output(text: &str) -> FwRun {
-    let mut r = FwRun::default();
-    for line in text.lines().map(str::trim) {
-        let first = line.split_whitespace().next().unwrap_or("");
-        match first {
-            "fw" => r.variant = field(line, "variant").unwrap_or("").to_owned(),
-            "fpu" => r.fpu_ok = line.ends_with(" ok"),
-            "decode" => r.decode_instr = num(line, "instr"),
-            "episode" => r.episodes.push(FwEpisode {
-                strategy: field(line, "strategy").unwrap_or("").to_owned(),
-                samples: num(line, "m").unwrap_or(0),
-                steps: num(line, "steps").unwrap_or(0),
-                ..FwEpisode::default()
-            }),
-            "step" => {
-                if let (Some(e), Some(t), Some(i)) =
-                    (r.episodes.last_mut(), num(line, "t"), num(line, "instr"))
-                {
-                    e.step.push((t, i, num(line, "adapt").unwrap_or(0)));
-                }
-            }
-            "result" => {
-                if let Some(e) = r.episodes.last_mut() {
-                    e.hash = hex(line, "hash");
-                    e.rho_bits = hex(line, "rho").map(|v| v as u32);
-                    e.fw_ok = line.ends_with(" ok");
-                }
-            }
-            "stack" => r.stack_peak = num(line, "peak"),
-            "summary" => r.summary_ok = line.ends_with(" ok"),
-            _ => {}
-        }
-    }
-    r
-}
-
 /// Latency of one strategy on the target.
 #[derive(Clone, Debug, Serialize)]
 pub struct TargetLatency {
@@ -140,12 +125,50 @@ pub struct TargetLatency {
     pub strategy: String,
     /// `M`.
     pub samples: u16,
-    /// Instructions per step.
-    pub instructions: Percentiles,
-    /// Worst-case step time at `mhz` and `cpi`, ms.
+    /// Instructions per step (a run that counts instructions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub instructions: Option<Percentiles>,
+    /// Core cycles per step (a run that counts cycles).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cycles: Option<Percentiles>,
+    /// Worst-case step time, ms: cycles at the clock reached, instructions at `mhz` and `cpi`.
     pub worst_ms: f64,
     /// Most adaptation steps at one step.
     pub max_adapt: u8,
+}
+
+impl TargetLatency {
+    fn counts(&self) -> &Percentiles {
+        self.cycles
+            .as_ref()
+            .or(self.instructions.as_ref())
+            .unwrap_or(&Percentiles {
+                n: 0,
+                p50: 0.0,
+                p99: 0.0,
+                p999: 0.0,
+                max: 0.0,
+            })
+    }
+}
+
+/// The board as the firmware described it.
+#[derive(Clone, Debug, Serialize)]
+pub struct BoardReport {
+    /// `mps2-an386`, `stm32f4`, `mps2-an500`.
+    pub name: String,
+    /// The QEMU machine it ran on.
+    pub machine: &'static str,
+    /// SCB CPUID.
+    pub cpuid: u32,
+    /// Core clock reached, Hz (what the part's registers say).
+    pub sysclk_hz: u32,
+    /// How it was reached.
+    pub clock: String,
+    /// Flash wait states, where the part has them.
+    pub flash_ws: Option<u8>,
+    /// `cycles` or `instructions`.
+    pub counter: &'static str,
 }
 
 /// The QEMU report.
@@ -157,9 +180,11 @@ pub struct QemuReport {
     pub weights: String,
     /// Firmware variant.
     pub variant: String,
+    /// The board.
+    pub board: BoardReport,
     /// Cargo features of the firmware build.
     pub features: Vec<String>,
-    /// Clock and CPI of the conversion.
+    /// Clock for converting instructions to time, MHz.
     pub mhz: f64,
     /// Cycles per instruction assumed.
     pub cpi: f64,
@@ -167,8 +192,12 @@ pub struct QemuReport {
     pub deadline_ms: f64,
     /// Per strategy (and `M`).
     pub strategies: Vec<TargetLatency>,
-    /// Instructions to decode the blob at boot.
+    /// Instructions to decode the blob at boot (a run that counts instructions).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub decode_instr: Option<u64>,
+    /// Cycles to decode the blob at boot (a run that counts cycles).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decode_cycles: Option<u64>,
     /// Footprint.
     pub footprint: Footprint,
     /// Budgets (flash, RAM), bytes.
@@ -192,30 +221,58 @@ impl QemuReport {
         } else {
             format!(" (features {})", self.features.join(","))
         };
+        let b = &self.board;
+        let ws = b
+            .flash_ws
+            .map(|w| format!(", {w} flash wait states"))
+            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "verify-latency qemu: firmware {}{features} with {} (Cortex-M4F under QEMU -icount; \
-             times at {} MHz x {} cycles/instruction: QEMU counts instructions, so CPI 1 is a \
-             lower bound)",
-            self.variant, self.weights, self.mhz, self.cpi
+            "verify-latency qemu: firmware {}{features} with {}, board {} under QEMU {} (CPUID \
+             {:#010x}; clock {:.1} MHz reached ({}){ws})",
+            self.variant,
+            self.weights,
+            b.name,
+            b.machine,
+            b.cpuid,
+            f64::from(b.sysclk_hz) / 1e6,
+            b.clock
         );
+        let unit = if b.counter == "cycles" {
+            let _ = writeln!(
+                s,
+                "counts: core cycles (DWT CYCCNT); times at the {:.1} MHz reached",
+                f64::from(b.sysclk_hz) / 1e6
+            );
+            "cycles"
+        } else {
+            let _ = writeln!(
+                s,
+                "counts: instructions (QEMU -icount, SysTick; QEMU counts instructions, not \
+                 cycles); times at {} MHz x {} cycles/instruction (on an in-order core such as \
+                 the M4, CPI 1 is a lower bound)",
+                self.mhz, self.cpi
+            );
+            "instr"
+        };
         let _ = writeln!(
             s,
             "{:<10} {:>3} {:>6} {:>12} {:>12} {:>12} {:>10} {:>9}",
-            "strategy", "M", "steps", "p50 instr", "p99 instr", "max instr", "max ms", "max adapt"
+            "strategy",
+            "M",
+            "steps",
+            format!("p50 {unit}"),
+            format!("p99 {unit}"),
+            format!("max {unit}"),
+            "max ms",
+            "max adapt"
         );
         for r in &self.strategies {
+            let c = r.counts();
             let _ = writeln!(
                 s,
                 "{:<10} {:>3} {:>6} {:>12.0} {:>12.0} {:>12.0} {:>10.3} {:>9}",
-                r.strategy,
-                r.samples,
-                r.instructions.n,
-                r.instructions.p50,
-                r.instructions.p99,
-                r.instructions.max,
-                r.worst_ms,
-                r.max_adapt
+                r.strategy, r.samples, c.n, c.p50, c.p99, c.max, r.worst_ms, r.max_adapt
             );
         }
         let f = &self.footprint;
@@ -365,10 +422,17 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
     let weights = absolute(&opts.weights)?;
     let fw = absolute(&opts.firmware)?;
     let bin = format!("closed-loop-{}", v.name);
+    let mut features = opts.features.clone();
+    if let Some(f) = opts.board.feature() {
+        features.push(format!("tfstl-firmware/{f}"));
+    }
     let mut cargo = Command::new("cargo");
     cargo.args(["run", "--release", "--quiet", "--bin", &bin]);
-    if !opts.features.is_empty() {
-        cargo.args(["--features", &opts.features.join(",")]);
+    if !features.is_empty() {
+        cargo.args(["--features", &features.join(",")]);
+    }
+    if let Some(c) = opts.board.config() {
+        cargo.arg("--config").arg(fw.join(c));
     }
     let out = cargo
         .current_dir(&fw)
@@ -376,8 +440,8 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
         .output()
         .map_err(|e| LatencyError::Io("running cargo in the firmware directory".into(), e))?;
     let text = String::from_utf8_lossy(&out.stdout);
-    let parsed = parse_output(&text);
-    if parsed.variant.is_empty() {
+    let parsed = Run::parse(&text).map_err(|e| LatencyError::Firmware(e.to_string()))?;
+    let Some(fw_line) = &parsed.firmware else {
         let err = String::from_utf8_lossy(&out.stderr);
         // Cargo's own `error:` line if there is one, else the last line said.
         let last = err
@@ -386,10 +450,49 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
             .or_else(|| err.lines().rev().find(|l| !l.trim().is_empty()))
             .unwrap_or("");
         return Err(LatencyError::Firmware(format!(
-            "`cargo run --release --bin {bin}` in {} produced no firmware output ({}): {last}",
+            "`cargo run --release --bin {bin}` in {} (board {}) produced no firmware output \
+             ({}): {last}",
             fw.display(),
+            opts.board.name(),
             out.status
         )));
+    };
+    let mut failures = Vec::new();
+    if fw_line.variant != v.name {
+        failures.push(format!(
+            "the firmware says variant {}, not {}",
+            fw_line.variant, v.name
+        ));
+    }
+    let board = match &parsed.board {
+        Some(b) => BoardReport {
+            name: b.name.clone(),
+            machine: opts.board.machine(),
+            cpuid: b.cpuid,
+            sysclk_hz: b.sysclk_hz,
+            clock: b.clock.clone(),
+            flash_ws: b.flash_ws,
+            counter: match b.counter {
+                CounterKind::Cycles => "cycles",
+                CounterKind::Instructions => "instructions",
+            },
+        },
+        None => {
+            return Err(LatencyError::Firmware(
+                "no `board` line in its output".into(),
+            ));
+        }
+    };
+    let kind = parsed
+        .board
+        .as_ref()
+        .map_or(CounterKind::Instructions, |b| b.counter);
+    if board.name != opts.board.name() {
+        failures.push(format!(
+            "the firmware says board {}, not {}",
+            board.name,
+            opts.board.name()
+        ));
     }
     let elf = target_dir(&fw)
         .join("thumbv7em-none-eabihf/release")
@@ -398,17 +501,32 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
         std::fs::read(&elf).map_err(|e| LatencyError::Io(format!("{}", elf.display()), e))?;
     let secs =
         sections(&bytes).map_err(|e| LatencyError::Firmware(format!("{}: {e}", elf.display())))?;
+    let stack = parsed.stack;
     let footprint = Footprint {
         flash_bytes: secs.flash(),
         ram_static_bytes: secs.ram(),
-        stack_peak_bytes: parsed.stack_peak.unwrap_or(0),
+        stack_peak_bytes: stack.map_or(0, |s| u64::from(s.peak)),
     };
-    let mut failures = Vec::new();
-    if !out.status.success() || !parsed.summary_ok {
+    if !out.status.success() || !parsed.summary.is_some_and(|s| s.ok) {
         failures.push(format!("the firmware reported failure ({})", out.status));
     }
-    if !parsed.fpu_ok {
+    if let Some(p) = &parsed.panic {
+        failures.push(format!("the firmware panicked: {p}"));
+    }
+    for e in &parsed.errors {
+        failures.push(format!("the firmware reported: {e}"));
+    }
+    if !parsed.fpu.is_some_and(|f| f.ok) {
         failures.push("FPU not in IEEE mode (CPACR / FPSCR.FZ / DN / RMode)".into());
+    }
+    match stack {
+        None => failures.push("no `stack` line".into()),
+        // Painting cannot see past the region's bottom: a peak at the size may be an overflow.
+        Some(s) if s.peak >= s.size => failures.push(format!(
+            "stack peak {} B reaches the stack's {} B region (overflow?)",
+            s.peak, s.size
+        )),
+        Some(_) => {}
     }
     if parsed.episodes.len() != v.episodes.len() {
         failures.push(format!(
@@ -417,27 +535,59 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
             v.episodes.len()
         ));
     }
+    for (i, (e, want)) in parsed.episodes.iter().zip(v.episodes).enumerate() {
+        let same = e.start.strategy == want.strategy
+            && e.start.samples == want.samples
+            && e.start.steps == want.steps;
+        if !same {
+            failures.push(format!(
+                "episode {i} is {} M={} steps={}, the host's list says {} M={} steps={}",
+                StrategyName(e.start.strategy),
+                e.start.samples,
+                e.start.steps,
+                StrategyName(want.strategy),
+                want.samples,
+                want.steps
+            ));
+        }
+        if e.steps.iter().any(|s| s.count.kind != kind) {
+            failures.push(format!(
+                "episode {i} has step counts of another kind than the board's {}",
+                board.counter
+            ));
+        }
+    }
     let host_equal: Vec<bool> = parsed
         .episodes
         .iter()
         .zip(&host)
-        .map(|(e, h)| matches!((e.hash, e.rho_bits, h), (Some(a), Some(r), Some((b, s))) if a == *b && r == *s))
+        .map(|(e, h)| match (&e.end, h) {
+            (Some(EpisodeOutcome::Ran(r)), Some((hash, rho))) => {
+                r.hash == *hash && r.rho_bits == *rho
+            }
+            _ => false,
+        })
         .collect();
     if host_equal.iter().any(|&b| !b) {
         failures.push("trajectories differ between host and target".into());
     }
+    // Cycles are time at the clock reached; instructions need a clock and a CPI.
+    let ms_per_count = match kind {
+        CounterKind::Cycles => 1e3 / f64::from(board.sysclk_hz.max(1)),
+        CounterKind::Instructions => opts.cpi / (opts.mhz * 1e3),
+    };
     let mut strategies = Vec::new();
     for st in &opts.strategies {
-        let name = StrategyName(*st).to_string();
         let mut groups: Vec<u16> = parsed
             .episodes
             .iter()
-            .filter(|e| e.strategy == name)
-            .map(|e| e.samples)
+            .filter(|e| e.start.strategy == *st)
+            .map(|e| e.start.samples)
             .filter(|&m| !matches!(st, Strategy::TfStar(_)) || opts.samples.is_none_or(|s| s == m))
             .collect();
         groups.sort_unstable();
         groups.dedup();
+        let name = StrategyName(*st).to_string();
         if groups.is_empty() {
             return Err(LatencyError::Usage(format!(
                 "firmware {} runs no {name} episode{} (it runs: {})",
@@ -448,7 +598,7 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
                 parsed
                     .episodes
                     .iter()
-                    .map(|e| format!("{} M={}", e.strategy, e.samples))
+                    .map(|e| format!("{} M={}", StrategyName(e.start.strategy), e.start.samples))
                     .collect::<Vec<_>>()
                     .join(", ")
             )));
@@ -457,16 +607,16 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
             let eps = parsed
                 .episodes
                 .iter()
-                .filter(|e| e.strategy == name && e.samples == m);
-            let mut instr: Vec<f64> = eps
+                .filter(|e| e.start.strategy == *st && e.start.samples == m);
+            let mut counts: Vec<f64> = eps
                 .clone()
-                .flat_map(|e| e.step.iter().map(|s| s.1 as f64))
+                .flat_map(|e| e.steps.iter().map(|s| s.count.n as f64))
                 .collect();
             let max_adapt = eps
-                .flat_map(|e| e.step.iter().map(|s| s.2))
+                .flat_map(|e| e.steps.iter().map(|s| s.adapt))
                 .max()
                 .unwrap_or(0);
-            if let Some(p) = Percentiles::of(&mut instr) {
+            if let Some(p) = Percentiles::of(&mut counts) {
                 strategies.push(TargetLatency {
                     strategy: name.clone(),
                     samples: if matches!(st, Strategy::TfStar(_)) {
@@ -474,13 +624,15 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
                     } else {
                         0
                     },
-                    instructions: p,
-                    worst_ms: p.max * opts.cpi / (opts.mhz * 1e3),
+                    instructions: (kind == CounterKind::Instructions).then_some(p),
+                    cycles: (kind == CounterKind::Cycles).then_some(p),
+                    worst_ms: p.max * ms_per_count,
                     max_adapt,
                 });
             }
         }
     }
+    let decode = parsed.decode.as_ref().map(|d| d.count);
     let deadline_ms = opts.deadline_s.unwrap_or(f64::from(dt)) * 1e3;
     for r in &strategies {
         if r.worst_ms > deadline_ms {
@@ -507,16 +659,19 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
     if let Some(p) = &opts.snapshot {
         let text = std::fs::read_to_string(p)
             .map_err(|e| LatencyError::Io(format!("reading {}", p.display()), e))?;
-        let (sv, snap) = Footprint::parse(&text)
+        let snap = Snapshot::parse(&text)
             .map_err(|e| LatencyError::Usage(format!("{}: {e}", p.display())))?;
-        if sv != v.name {
+        if snap.variant != v.name || snap.board != opts.board.name() {
             return Err(LatencyError::Usage(format!(
-                "{} is the snapshot of {sv}, not {}",
+                "{} is the snapshot of {} on {}, not {} on {}",
                 p.display(),
-                v.name
+                snap.variant,
+                snap.board,
+                v.name,
+                opts.board.name()
             )));
         }
-        let (lines, regressed) = footprint.compare(&snap, opts.tolerance);
+        let (lines, regressed) = footprint.compare(&snap.footprint, opts.tolerance);
         snapshot_diff = lines;
         if regressed {
             failures.push(format!(
@@ -527,19 +682,30 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
         }
     }
     if let Some(p) = &opts.write_snapshot {
-        std::fs::write(p, footprint.to_snapshot(v.name))
+        let snap = Snapshot {
+            variant: v.name.to_owned(),
+            board: opts.board.name().to_owned(),
+            footprint,
+        };
+        std::fs::write(p, snap.to_text())
             .map_err(|e| LatencyError::Io(format!("writing {}", p.display()), e))?;
     }
     Ok(QemuReport {
         mode: "qemu",
         weights: opts.weights.display().to_string(),
         variant: v.name.to_owned(),
+        board,
         features: opts.features.clone(),
         mhz: opts.mhz,
         cpi: opts.cpi,
         deadline_ms,
         strategies,
-        decode_instr: parsed.decode_instr,
+        decode_instr: decode
+            .filter(|c| c.kind == CounterKind::Instructions)
+            .map(|c| c.n),
+        decode_cycles: decode
+            .filter(|c| c.kind == CounterKind::Cycles)
+            .map(|c| c.n),
         footprint,
         budget: (opts.flash_budget, opts.ram_budget),
         host_equal,
@@ -554,30 +720,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parses_firmware_output() {
-        let text = "fw variant=h32 nh=32 ne=16 blob_bytes=1 episodes=1\n\
-                    fpu cpacr=0x00f00000 fpscr=0x00000000 ok\n\
-                    decode instr=400 ok\n\
-                    episode 0 strategy=tfstar3 m=4 steps=2 x_cov_milli=8000\n\
-                    step t=0 instr=1000 adapt=3\n\
-                    step t=1 instr=800 adapt=2\n\
-                    result 0 hash=0x00000000000000ff rho=0xc0900000 rho_milli=-4500 \
-                    max_adapt=3 expected_hash=0x00000000000000ff ok\n\
-                    stack peak=9000 boot=1 loop=9000 size=2\n\
-                    summary episodes=1 failed=0 ok\n";
-        let r = parse_output(text);
-        assert_eq!(r.variant, "h32");
-        assert!(r.fpu_ok && r.summary_ok);
-        assert_eq!(r.decode_instr, Some(400));
-        assert_eq!(r.stack_peak, Some(9000));
-        let e = &r.episodes[0];
-        assert_eq!((e.strategy.as_str(), e.samples, e.steps), ("tfstar3", 4, 2));
-        assert_eq!(e.step, vec![(0, 1000, 3), (1, 800, 2)]);
-        assert_eq!(
-            (e.hash, e.rho_bits, e.fw_ok),
-            (Some(255), Some(0xc090_0000), true)
-        );
-        let bad = parse_output("fw variant=h32\nsummary episodes=1 failed=1 FAILED\n");
-        assert!(!bad.summary_ok);
+    fn boards() {
+        for b in FwBoard::ALL {
+            assert_eq!(FwBoard::parse(b.name()).unwrap(), b);
+        }
+        assert_eq!(FwBoard::Stm32f4.machine(), "netduinoplus2");
+        assert!(FwBoard::Mps2An386.feature().is_none() && FwBoard::Mps2An386.config().is_none());
+        let e = FwBoard::parse("stm32f7").unwrap_err().to_string();
+        assert!(e.contains("mps2-an386, stm32f4, mps2-an500"), "{e}");
     }
 }
