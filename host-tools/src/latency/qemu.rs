@@ -5,7 +5,7 @@
 
 use super::footprint::{Footprint, Snapshot};
 use super::host::read_blob;
-use super::{LatencyError, Percentiles, sections};
+use super::{LatencyError, Percentiles, Sections, sections};
 use crate::tfw::{lstm_pack, packed};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -441,7 +441,7 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
         .map_err(|e| LatencyError::Io("running cargo in the firmware directory".into(), e))?;
     let text = String::from_utf8_lossy(&out.stdout);
     let parsed = Run::parse(&text).map_err(|e| LatencyError::Firmware(e.to_string()))?;
-    let Some(fw_line) = &parsed.firmware else {
+    if parsed.firmware.is_none() {
         let err = String::from_utf8_lossy(&out.stderr);
         // Cargo's own `error:` line if there is one, else the last line said.
         let last = err
@@ -456,6 +456,39 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
             opts.board.name(),
             out.status
         )));
+    }
+    let elf = target_dir(&fw)
+        .join("thumbv7em-none-eabihf/release")
+        .join(&bin);
+    let bytes =
+        std::fs::read(&elf).map_err(|e| LatencyError::Io(format!("{}", elf.display()), e))?;
+    let secs =
+        sections(&bytes).map_err(|e| LatencyError::Firmware(format!("{}: {e}", elf.display())))?;
+    evaluate(
+        opts,
+        &v,
+        &host,
+        dt,
+        &parsed,
+        (out.status.success(), &out.status.to_string()),
+        secs,
+    )
+}
+
+/// Checks a run's parsed output (and how the process exited: success, status text) against
+/// the host's results (`host`, the blob's Δt `dt`), the deadline, the budgets and the
+/// snapshot; `secs` are the ELF's sections.
+fn evaluate(
+    opts: &QemuOptions,
+    v: &VariantInfo,
+    host: &[Option<(u64, u32)>],
+    dt: f32,
+    parsed: &Run,
+    (exit_ok, status): (bool, &str),
+    secs: Sections,
+) -> Result<QemuReport, LatencyError> {
+    let Some(fw_line) = &parsed.firmware else {
+        return Err(LatencyError::Firmware("no `fw` line in its output".into()));
     };
     let mut failures = Vec::new();
     if fw_line.variant != v.name {
@@ -494,21 +527,14 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
             opts.board.name()
         ));
     }
-    let elf = target_dir(&fw)
-        .join("thumbv7em-none-eabihf/release")
-        .join(&bin);
-    let bytes =
-        std::fs::read(&elf).map_err(|e| LatencyError::Io(format!("{}", elf.display()), e))?;
-    let secs =
-        sections(&bytes).map_err(|e| LatencyError::Firmware(format!("{}: {e}", elf.display())))?;
     let stack = parsed.stack;
     let footprint = Footprint {
         flash_bytes: secs.flash(),
         ram_static_bytes: secs.ram(),
         stack_peak_bytes: stack.map_or(0, |s| u64::from(s.peak)),
     };
-    if !out.status.success() || !parsed.summary.is_some_and(|s| s.ok) {
-        failures.push(format!("the firmware reported failure ({})", out.status));
+    if !exit_ok || !parsed.summary.is_some_and(|s| s.ok) {
+        failures.push(format!("the firmware reported failure ({status})"));
     }
     if let Some(p) = &parsed.panic {
         failures.push(format!("the firmware panicked: {p}"));
@@ -560,7 +586,7 @@ pub fn run(opts: &QemuOptions) -> Result<QemuReport, LatencyError> {
     let host_equal: Vec<bool> = parsed
         .episodes
         .iter()
-        .zip(&host)
+        .zip(host)
         .map(|(e, h)| match (&e.end, h) {
             (Some(EpisodeOutcome::Ran(r)), Some((hash, rho))) => {
                 r.hash == *hash && r.rho_bits == *rho
@@ -728,5 +754,182 @@ mod tests {
         assert!(FwBoard::Mps2An386.feature().is_none() && FwBoard::Mps2An386.config().is_none());
         let e = FwBoard::parse("stm32f7").unwrap_err().to_string();
         assert!(e.contains("mps2-an386, stm32f4, mps2-an500"), "{e}");
+    }
+
+    fn opts(board: FwBoard) -> QemuOptions {
+        QemuOptions {
+            weights: PathBuf::from("w.tfw"),
+            firmware: PathBuf::from("firmware"),
+            board,
+            features: Vec::new(),
+            strategies: vec![Strategy::Tf, Strategy::TfStar(3)],
+            samples: None,
+            mhz: 168.0,
+            cpi: 1.0,
+            deadline_s: None,
+            flash_budget: 1 << 20,
+            ram_budget: 192 << 10,
+            snapshot: None,
+            write_snapshot: None,
+            tolerance: 0.02,
+        }
+    }
+
+    const EPISODES: &[Episode] = &[
+        Episode {
+            x_cov: 2.5,
+            x0: [0.0; 4],
+            strategy: Strategy::Tf,
+            samples: 1,
+            seed: 1,
+            plant_seed: 2,
+            steps: 2,
+        },
+        Episode {
+            x_cov: 4.0,
+            x0: [0.0; 4],
+            strategy: Strategy::TfStar(3),
+            samples: 4,
+            seed: 3,
+            plant_seed: 4,
+            steps: 1,
+        },
+    ];
+
+    /// The output of a two-episode run, with the board line and counts given.
+    fn output(board: &str, counts: [&str; 3], stack: &str) -> String {
+        format!(
+            "fw variant=h32 nh=32 ne=16 blob_bytes=100 episodes=2\n\
+             {board}\n\
+             fpu cpacr=0x00f00000 fpscr=0x00000000 ok\n\
+             decode {} ok\n\
+             episode 0 strategy=tf m=1 steps=2 x_cov_milli=2500\n\
+             step t=0 {} adapt=0\n\
+             step t=1 {} adapt=0\n\
+             result 0 hash=0x0000000000000011 rho=0x3f800000 rho_milli=1000 max_adapt=0 \
+             expected_hash=0x0000000000000011 ok\n\
+             episode 1 strategy=tfstar3 m=4 steps=1 x_cov_milli=4000\n\
+             step t=0 {} adapt=3\n\
+             result 1 hash=0x0000000000000022 rho=0xbf800000 rho_milli=-1000 max_adapt=3 \
+             expected_hash=0x0000000000000022 ok\n\
+             {stack}\n\
+             summary episodes=2 failed=0 ok\n",
+            counts[0], counts[0], counts[1], counts[2]
+        )
+    }
+
+    const HOST: [Option<(u64, u32)>; 2] = [Some((0x11, 0x3f80_0000)), Some((0x22, 0xbf80_0000))];
+
+    fn secs() -> Sections {
+        Sections {
+            flash_ro: 1000,
+            data: 0,
+            bss: 500,
+        }
+    }
+
+    fn eval(o: &QemuOptions, text: &str) -> QemuReport {
+        let v = VariantInfo {
+            name: "h32",
+            ne: 16,
+            episodes: EPISODES,
+        };
+        let run = Run::parse(text).unwrap();
+        evaluate(o, &v, &HOST, 0.5, &run, (true, "exit status: 0"), secs()).unwrap()
+    }
+
+    /// A real part's run counts cycles: reported as cycles, timed at the clock it reached
+    /// (not at `--mhz`, not with `--cpi`).
+    #[test]
+    fn cycles_are_cycles() {
+        let mut o = opts(FwBoard::Stm32f4);
+        o.cpi = 3.0;
+        let text = output(
+            "board name=stm32f4 cpuid=0x410fc241 sysclk_hz=168000000 clock=pll-hse flash_ws=5 \
+             counter=cycles",
+            ["cycles=1680", "cycles=3360", "cycles=84000000"],
+            "stack peak=100 boot=100 loop=90 size=65536",
+        );
+        let r = eval(&o, &text);
+        assert!(r.pass, "{:?}", r.failures);
+        assert_eq!(r.board.counter, "cycles");
+        assert_eq!((r.decode_cycles, r.decode_instr), (Some(1680), None));
+        let tf = &r.strategies[0];
+        assert!(tf.instructions.is_none());
+        assert_eq!(tf.cycles.unwrap().max, 3360.0);
+        assert!((tf.worst_ms - 0.02).abs() < 1e-12);
+        let s3 = &r.strategies[1];
+        assert_eq!((s3.samples, s3.max_adapt), (4, 3));
+        assert!((s3.worst_ms - 500.0).abs() < 1e-9);
+        assert!(r.render().contains("max cycles"));
+        assert!(serde_json::to_string(&r).unwrap().contains("\"cycles\":{"));
+    }
+
+    /// QEMU's counts are instructions: timed at `--mhz` × `--cpi`.
+    #[test]
+    fn instructions_are_instructions() {
+        let mut o = opts(FwBoard::Mps2An386);
+        o.cpi = 2.0;
+        let text = output(
+            "board name=mps2-an386 cpuid=0x410fc240 sysclk_hz=25000000 clock=fixed \
+             counter=instr",
+            ["instr=400", "instr=840", "instr=42000000"],
+            "stack peak=100 boot=100 loop=90 size=2000",
+        );
+        let r = eval(&o, &text);
+        assert!(r.pass, "{:?}", r.failures);
+        assert_eq!(r.decode_instr, Some(400));
+        let s3 = &r.strategies[1];
+        assert!(s3.cycles.is_none());
+        assert_eq!(s3.instructions.unwrap().max, 42e6);
+        assert!((s3.worst_ms - 500.0).abs() < 1e-9);
+        assert!(r.render().contains("max instr"));
+    }
+
+    /// What must fail: another board than asked for, counts of two kinds, a stack that
+    /// reached its region's end, a deadline missed, a trajectory unlike the host's.
+    #[test]
+    fn failures() {
+        let nd = "board name=stm32f4 cpuid=0x410fc240 sysclk_hz=16000000 clock=hsi flash_ws=0 \
+                  counter=instr";
+        let fine = "stack peak=100 boot=100 loop=90 size=65536";
+        let counts = ["instr=1", "instr=2", "instr=3"];
+        let cases = [
+            (
+                FwBoard::Mps2An386,
+                output(nd, counts, fine),
+                "board stm32f4, not mps2-an386",
+            ),
+            (
+                FwBoard::Stm32f4,
+                output(nd, ["instr=1", "cycles=2", "instr=3"], fine),
+                "another kind",
+            ),
+            (
+                FwBoard::Stm32f4,
+                output(nd, counts, "stack peak=65536 boot=65536 loop=90 size=65536"),
+                "overflow",
+            ),
+            (
+                FwBoard::Stm32f4,
+                output(nd, ["instr=1", "instr=2", "instr=84000001"], fine),
+                "exceeds the deadline",
+            ),
+            (
+                FwBoard::Stm32f4,
+                output(nd, counts, fine)
+                    .replace("0x0000000000000022 rho", "0x0000000000000023 rho"),
+                "differ between host and target",
+            ),
+        ];
+        for (b, text, want) in cases {
+            let r = eval(&opts(b), &text);
+            assert!(!r.pass, "{want}");
+            assert!(
+                r.failures.iter().any(|f| f.contains(want)),
+                "{want}: {:?}",
+                r.failures
+            );
+        }
     }
 }
