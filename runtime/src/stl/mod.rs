@@ -1,6 +1,8 @@
 //! Signal Temporal Logic: formulas, signal maps, robustness and its gradient.
 //!
-//! # Exact semantics (discrete time, DESIGN §4)
+//! # Exact semantics (discrete time)
+//!
+//! This is the reference; `docs/DESIGN.md#stl-semantics` summarises it for users.
 //!
 //! Signals have `N` samples `0..N−1`; `W(t) = [t + a, min(t + b, N − 1)]` is the window of an
 //! interval `[a, b]` at `t` (`b = inf` or an omitted interval runs to `N − 1`).
@@ -72,8 +74,9 @@ mod until;
 mod window;
 
 pub use eval::{
-    Mode, Signals, Step, StlError, StlScratch, Workspace, workspace_floats, workspace_indices,
+    Mode, Signals, Step, StlError, StlScratch, Workspace, stl_scratch_bytes, workspace_floats,
+    workspace_indices,
 };
-pub use formula::{Cmp, Formula, FormulaError, Interval, Node, NodeId};
-pub use signals::{MAX_STATE, NAME_LEN, SignalError, SignalMap, SignalSet};
-pub use template::{EnvTerm, MapField, SignalTemplate};
+pub use formula::{Cmp, Formula, FormulaError, Interval, Node, NodeId, formula_bytes};
+pub use signals::{MAX_STATE, NAME_LEN, SignalError, SignalMap, SignalSet, signal_set_bytes};
+pub use template::{EnvTerm, MapField, SignalTemplate, signal_template_bytes};
