@@ -86,6 +86,30 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
   --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 1024 --ram-kib 192 --snapshot firmware/footprint-h128-full-gates.txt
 
+# ---- firmware on a real part's build: STM32F405/407 under QEMU netduinoplus2 ----
+# The stm32f4 board layer (PLL clock-up, USART2 console, DWT cycle counter with its SysTick
+# fallback) linked for QEMU's netduinoplus2: the same episodes, host = target bit for bit, its
+# own footprint snapshots, the part's budgets (128 KiB SRAM for the statics, the stack in its
+# own 64 KiB region). QEMU does not model the RCC or the DWT: the part stays on its 16 MHz HSI
+# and the counts are instructions.
+step "firmware stm32f4 h32 under QEMU netduinoplus2: host = target, footprint snapshot, flash <= 128 KiB, RAM <= 32 KiB"
+timeout 900 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu --board stm32f4 \
+  --weights weights/coverage-h32.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
+  --flash-kib 128 --ram-kib 32 --snapshot firmware/footprint-stm32f4-h32.txt
+
+step "firmware stm32f4 h128 under QEMU netduinoplus2: host = target, TF*-3 at M = 1 within 500 ms, footprint snapshot"
+timeout 900 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu --board stm32f4 \
+  --weights weights/dev/coverage-h128-init.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
+  --flash-kib 1024 --ram-kib 192 --snapshot firmware/footprint-stm32f4-h128.txt
+
+# ---- firmware on a Cortex-M7: QEMU mps2-an500 ----
+# An M7 build of the NH = 128 closed loop: host = target bit for bit, instruction counts on
+# the M7 (times at 480 MHz, CPI 1: the dual-issue M7 can run faster than that).
+step "firmware mps2-an500 (Cortex-M7) h128: host = target, instruction counts"
+timeout 900 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu --board mps2-an500 \
+  --weights weights/dev/coverage-h128-init.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
+  --mhz 480 --flash-kib 1024 --ram-kib 192
+
 # ---- host speed: no vector unit falls off a cliff ----
 # The controller bench built for SSE2, AVX2 and AVX-512 (those this CPU runs), lock-step
 # (M = 4) against one sample at a time (M = 1): every build must compute the same bits and no

@@ -17,6 +17,9 @@ use tfstl_firmware::blobs;
 use tfstl_firmware::board::{Active, Board};
 use tfstl_firmware::outln;
 
+/// A tape of every state (the comparison rows; with the closed-loop firmware's tape beside it,
+/// more than an STM32F4's 128 KiB SRAM, so the `stm32f4` build leaves them out).
+#[cfg(not(feature = "stm32f4"))]
 static TAPE: ConstStaticCell<Tape<4, 2, NH, T, N>> = ConstStaticCell::new(Tape::new());
 static GX: ConstStaticCell<[[f32; 4]; N]> = ConstStaticCell::new([[0.0; 4]; N]);
 /// The closed-loop firmware's tape: checkpoints, and the gates of the last steps.
@@ -121,30 +124,33 @@ fn main() -> ! {
         policy: &m.policy,
         dynamics: &b,
     };
-    let tape = TAPE.take();
     let gx = GX.take();
     let w = [[0.01f32, 0.001]; T];
     let st = s;
-    count(&clock, "rollout_forward_55", 1, || {
-        let none = None::<&mut GateTape<NH, 0>>;
-        let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, none);
-    });
-    seed_adjoints(gx);
     let mut hg = tfstl::nn::DenseParams::<NH, 2>::zeros();
-    count(&clock, "rollout_backward_55", 1, || {
-        let _ = ro.backward(
-            head,
-            tape,
-            None::<&mut GateTape<NH, 0>>,
-            None,
-            &mut gx[..],
-            None,
-            Grads {
-                head: Some(&mut hg),
-                lstm: None,
-            },
-        );
-    });
+    #[cfg(not(feature = "stm32f4"))]
+    {
+        let tape = TAPE.take();
+        count(&clock, "rollout_forward_55", 1, || {
+            let none = None::<&mut GateTape<NH, 0>>;
+            let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, none);
+        });
+        seed_adjoints(gx);
+        count(&clock, "rollout_backward_55", 1, || {
+            let _ = ro.backward(
+                head,
+                tape,
+                None::<&mut GateTape<NH, 0>>,
+                None,
+                &mut gx[..],
+                None,
+                Grads {
+                    head: Some(&mut hg),
+                    lstm: None,
+                },
+            );
+        });
+    }
     // The same rollout and backward pass through the closed-loop firmware's tape, then with
     // its transposed copy of `w_hh` attached too.
     let Ok(lstm_t) = lstm.with_recurrent_transpose_bytes(&blobs::H128_WHH_T.0) else {

@@ -60,7 +60,7 @@ const BAUD: u32 = 115_200;
 /// PLL M and N for a VCO input of `src_mhz`: 2 MHz where it divides evenly (RM0090 advises 2
 /// MHz to limit jitter), else 1 MHz.
 const fn pll_m_n(src_mhz: u32) -> (u8, u16) {
-    let m = if src_mhz % 2 == 0 {
+    let m = if src_mhz.is_multiple_of(2) {
         src_mhz / 2
     } else {
         src_mhz

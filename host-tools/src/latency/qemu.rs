@@ -246,11 +246,16 @@ impl QemuReport {
             );
             "cycles"
         } else {
+            // The M7 issues up to two instructions a cycle; the M4 one at most.
+            let bound = if (b.cpuid >> 4) & 0xFFF == 0xC27 {
+                "the Cortex-M7 issues up to two instructions a cycle: CPI 1 is no lower bound"
+            } else {
+                "on a single-issue core such as the M4, CPI 1 is a lower bound"
+            };
             let _ = writeln!(
                 s,
                 "counts: instructions (QEMU -icount, SysTick; QEMU counts instructions, not \
-                 cycles); times at {} MHz x {} cycles/instruction (on an in-order core such as \
-                 the M4, CPI 1 is a lower bound)",
+                 cycles); times at {} MHz x {} cycles/instruction ({bound})",
                 self.mhz, self.cpi
             );
             "instr"
@@ -884,6 +889,23 @@ mod tests {
         assert_eq!(s3.instructions.unwrap().max, 42e6);
         assert!((s3.worst_ms - 500.0).abs() < 1e-9);
         assert!(r.render().contains("max instr"));
+        assert!(r.render().contains("CPI 1 is a lower bound"));
+    }
+
+    /// On the dual-issue M7, instructions at CPI 1 are not said to bound the time.
+    #[test]
+    fn m7_instructions_bound_nothing() {
+        let text = output(
+            "board name=mps2-an500 cpuid=0x411fc270 sysclk_hz=25000000 clock=fixed \
+             counter=instr",
+            ["instr=400", "instr=840", "instr=42000"],
+            "stack peak=100 boot=100 loop=90 size=2000",
+        );
+        let r = eval(&opts(FwBoard::Mps2An500), &text);
+        assert!(r.pass, "{:?}", r.failures);
+        let out = r.render();
+        assert!(out.contains("CPI 1 is no lower bound"), "{out}");
+        assert!(!out.contains("CPI 1 is a lower bound"), "{out}");
     }
 
     /// What must fail: another board than asked for, counts of two kinds, a stack that
