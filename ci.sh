@@ -92,6 +92,12 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
 # own footprint snapshots, the part's budgets (128 KiB SRAM for the statics, the stack in its
 # own 64 KiB region). QEMU does not model the RCC or the DWT: the part stays on its 16 MHz HSI
 # and the counts are instructions.
+step "firmware stm32f4 (the part's own memory map, stack in the CCM): clippy, every binary links"
+(cd firmware && timeout 900 cargo clippy --workspace --bins --release --locked \
+  --features tfstl-firmware/stm32f4 -- -D warnings)
+(cd firmware && timeout 900 cargo build --workspace --bins --release --locked \
+  --features tfstl-firmware/stm32f4)
+
 step "firmware stm32f4 h32 under QEMU netduinoplus2: host = target, footprint snapshot, flash <= 128 KiB, RAM <= 32 KiB"
 timeout 900 cargo run --release --locked -q -p tfstl-tools -- verify-latency --qemu --board stm32f4 \
   --weights weights/coverage-h32.tfw --strategies tf,tfstar1,tfstar3 --samples 1 \
