@@ -4,8 +4,8 @@
 //! seeded control disturbance, calls the controller once per step (bracketed by a [`Probe`],
 //! which the firmware uses to count instructions and the host to time), and folds every state
 //! and control into an FNV-1a hash of their bits. Equal hashes on x86-64 and thumbv7em mean
-//! bit-identical trajectories. [`fixed`] holds the episode sets the firmware runs, [`line`] the
-//! text of the firmware's output lines.
+//! bit-identical trajectories. [`fixed`] holds the episode sets the firmware runs,
+//! [`line`](mod@line) the text of the firmware's output lines.
 #![no_std]
 
 #[cfg(feature = "std")]
