@@ -422,7 +422,7 @@ fn bad_json_documents_and_specs() {
             "-o",
             "/tmp/never.tfw",
         ],
-        "configuration: policy",
+        "configuration: input.std is out of range",
     );
 }
 

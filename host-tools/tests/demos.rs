@@ -190,13 +190,13 @@ fn csv_round_trips_bit_for_bit() {
         assert!(text.lines().last().expect("rows").ends_with(",,"));
         assert_eq!(text.lines().count(), 58);
     }
-    // Arbitrary finite values (subnormals, −0, huge) survive too.
+    // Arbitrary values a state may hold (subnormals, −0, up to the plant's limit) survive too.
     let mut rng = Rng::new(9);
     let bike = task.dynamics();
     let (lo, hi) = bike.control_bounds();
     let mut any = || loop {
         let v = f32::from_bits(rng.next_u32());
-        if v.is_finite() {
+        if v.abs() <= tfstl::dynamics::Bicycle::LIMIT {
             return v;
         }
     };

@@ -131,6 +131,22 @@ impl<const NH: usize, const NU: usize> HeadState<NH, NU> {
         self.clear_optimizer();
     }
 
+    /// The same head and optimiser state, bit for bit (the scratch copies aside).
+    pub(crate) fn same_as(&self, other: &Self) -> bool {
+        let bits = |a: &DenseParams<NH, NU>, b: &DenseParams<NH, NU>| {
+            (0..<DenseParams<NH, NU> as ParamSet>::TENSORS).all(|i| {
+                a.tensor(i)
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .eq(b.tensor(i).iter().map(|v| v.to_bits()))
+            })
+        };
+        bits(&self.head, &other.head)
+            && bits(&self.m, &other.m)
+            && bits(&self.v, &other.v)
+            && self.t == other.t
+    }
+
     fn clear_optimizer(&mut self) {
         self.m.zero();
         self.v.zero();
@@ -159,6 +175,7 @@ impl<const NH: usize, const NU: usize> Default for HeadState<NH, NU> {
 /// beside each tape, `16 · NH · W` bytes each (full mode with the default `W = T`; with
 /// `W < T`, a window that a checkpointed tape refills segment by segment). Every choice gives
 /// the same bits.
+#[derive(Clone)]
 pub struct AdaptBuffers<
     const NX: usize,
     const NU: usize,
@@ -680,6 +697,13 @@ impl<
 }
 
 /// Algorithm 2: adapts `state.head` in place; returns what it did.
+///
+/// An `Err` comes only before the first optimiser step, with `state` as it was (its scratch
+/// copies aside): the errors an estimate or a gradient can raise besides a NaN depend only on
+/// the shapes, so the first estimate and the first gradient raise them. After a step, a
+/// failure of any kind — a non-finite gradient, head or robustness, or an estimate that fails
+/// on the trajectory that step predicts — undoes that step: the head returns to the last good
+/// one, the optimiser state is cleared, and the call returns `Ok` with `reverted`.
 pub fn adapt<
     D: Dynamics<NX, NU>,
     const NX: usize,
@@ -716,26 +740,30 @@ pub fn adapt<
     while rho < 0.0 && report.steps < cfg.max_steps {
         state.grad.zero();
         // `value` just left the last samples' rollouts at this head on the tapes.
-        est.value_and_grad_from(state.head.view(), buf, None, &mut state.grad, true)?;
-        let ok = state.grad.all_finite() && {
-            // Ascent on E[ρ]: the optimisers minimise, so step along −∇.
-            state.grad.scale(-1.0);
-            state.t = state.t.saturating_add(1);
-            for i in 0..<DenseParams<NH, NU> as ParamSet>::TENSORS {
-                cfg.optimizer.step(
-                    state.t,
-                    state.head.tensor_mut(i),
-                    state.grad.tensor(i),
-                    state.m.tensor_mut(i),
-                    state.v.tensor_mut(i),
-                );
+        let grad = est.value_and_grad_from(state.head.view(), buf, None, &mut state.grad, true);
+        let next = match grad {
+            // No step taken yet: nothing to undo.
+            Err(e) if report.steps == 0 => return Err(e),
+            Ok(_) if state.grad.all_finite() => {
+                // Ascent on E[ρ]: the optimisers minimise, so step along −∇.
+                state.grad.scale(-1.0);
+                state.t = state.t.saturating_add(1);
+                for i in 0..<DenseParams<NH, NU> as ParamSet>::TENSORS {
+                    cfg.optimizer.step(
+                        state.t,
+                        state.head.tensor_mut(i),
+                        state.grad.tensor(i),
+                        state.m.tensor_mut(i),
+                        state.v.tensor_mut(i),
+                    );
+                }
+                if state.head.all_finite() {
+                    est.value(state.head.view(), buf).unwrap_or(f32::NAN)
+                } else {
+                    f32::NAN
+                }
             }
-            state.head.all_finite()
-        };
-        let next = if ok {
-            est.value(state.head.view(), buf)?
-        } else {
-            f32::NAN
+            _ => f32::NAN,
         };
         if !next.is_finite() {
             state.head.clone_from(&state.good);

@@ -98,6 +98,7 @@ pub fn brake_straight<const NU: usize>(lo: &[f32; NU], hi: &[f32; NU]) -> [f32; 
 /// An explicit tag with `Unseeded = 0` rather than `Option<Rng>`: the `None` of that option is
 /// a non-zero niche value, so `ControllerState::new()` would have one non-zero byte and a
 /// `static` state would move from `.bss` to `.data` — flash as large as the whole state.
+#[derive(Clone, PartialEq)]
 #[repr(u8)]
 enum RngSlot {
     Unseeded = 0,
@@ -109,6 +110,7 @@ enum RngSlot {
 /// the adaptation buffers' tape checkpoints `S`, `L`, tapes `MT` and gate tapes `G` of `W`
 /// steps (see [`AdaptBuffers`]: more tapes trade RAM for forward passes, never for different
 /// bits).
+#[derive(Clone)]
 pub struct ControllerState<
     const NX: usize,
     const NU: usize,
@@ -211,6 +213,27 @@ impl<
     /// The cached LSTM state after the observed history.
     pub fn lstm_state(&self) -> &LstmState<NH> {
         &self.lstm
+    }
+
+    /// Whether `other` holds the same episode, bit for bit: everything a later step reads
+    /// (readiness, time, the whole history buffer, initial and cached LSTM states, signals,
+    /// the head with its optimiser state, the sample generator). The adaptation buffers and
+    /// the disturbance samples are scratch and not compared.
+    pub fn same_state(&self, other: &Self) -> bool {
+        let bits = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .map(|v| v.to_bits())
+                .eq(b.iter().map(|v| v.to_bits()))
+        };
+        let lstm = |a: &LstmState<NH>, b: &LstmState<NH>| bits(&a.h, &b.h) && bits(&a.c, &b.c);
+        self.ready == other.ready
+            && self.t == other.t
+            && bits(self.history.as_flattened(), other.history.as_flattened())
+            && lstm(&self.init, &other.init)
+            && lstm(&self.lstm, &other.lstm)
+            && self.signals == other.signals
+            && self.head.same_as(&other.head)
+            && self.rng == other.rng
     }
 }
 
@@ -386,6 +409,17 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
     }
 
     /// Consumes the current state `x_t` and returns the control `u_t`.
+    ///
+    /// Transactional: on `Err`, `st` holds the episode exactly as before the call (see
+    /// [`ControllerState::same_state`]), so the caller can apply [`Controller::fallback`] and
+    /// step again, or retry, and get what the call would have given. Whatever the step changed
+    /// before it failed is undone: the history row and the sample generator are put back, and
+    /// the cached LSTM state is rebuilt from the initial state and the consumed history (the
+    /// same LSTM code on the same inputs: the same bits, for up to `t` LSTM steps on the error
+    /// path only). The adaptation buffers are scratch (the open-loop plan, written at `t = 0`
+    /// only, is replanned by the retry). An adaptation changes the head only when it returns
+    /// `Ok` ([`adapt`]), and with a policy [`Policy::check`] accepts a finite head gives a
+    /// finite control wherever the head on entry did, which the step checks before adapting.
     pub fn step<
         const T: usize,
         const N: usize,
@@ -408,17 +442,57 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
             return Err(StepError::EpisodeOver);
         }
         self.dynamics.check_state(x).map_err(StepError::State)?;
+        if matches!(self.strategy, Strategy::TfStar(_))
+            && !(1..=M).contains(&(self.adapt.samples as usize))
+        {
+            return Err(StepError::Adapt(AdaptError::BadSampleCount));
+        }
         let t = st.t;
-        let rollout = Rollout {
-            policy: self.policy,
-            dynamics: self.dynamics,
-        };
+        let row = st.history[t];
         // One LSTM update per real step.
         observe(&self.policy.lstm, &self.policy.input.apply(x), &mut st.lstm);
         st.history[t] = *x;
+        match self.decide(st, x, t) {
+            Ok(out) => {
+                st.t = t + 1;
+                Ok(out)
+            }
+            Err(e) => {
+                st.history[t] = row;
+                self.rebuild_lstm(st, t);
+                Err(e)
+            }
+        }
+    }
+
+    /// The control for state `x = x_t` (already observed and in the history), by strategy.
+    /// On `Err` it has changed nothing but the LSTM state, the history row `t` and scratch.
+    fn decide<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const NS: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+        const W: usize,
+    >(
+        &self,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
+        x: &[f32; NX],
+        t: usize,
+    ) -> Result<([f32; NU], StepReport), StepError> {
         let mut report = StepReport {
             t: t as u16,
             adapt: None,
+        };
+        let finite = |u: [f32; NU]| {
+            if u.iter().all(|v| v.is_finite()) {
+                Ok(u)
+            } else {
+                Err(StepError::NonFiniteControl)
+            }
         };
         let u = match self.strategy {
             Strategy::OpenLoop => {
@@ -429,10 +503,9 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
             }
             Strategy::Tf => self.policy.control(st.head.head.view(), &st.lstm.h).u,
             Strategy::TfStar(n) => {
-                let m = (self.adapt.samples as usize).min(M);
-                if m == 0 {
-                    return Err(StepError::Adapt(AdaptError::BadSampleCount));
-                }
+                // Before the head or the generator change (see `step`).
+                finite(self.policy.control(st.head.head.view(), &st.lstm.h).u)?;
+                let m = self.adapt.samples as usize;
                 let steps = T - t;
                 let std = self.dynamics.disturbance_std();
                 if let RngSlot::Unseeded = st.rng {
@@ -441,6 +514,7 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
                 let RngSlot::Seeded(rng) = &mut st.rng else {
                     return Err(StepError::NotReset);
                 };
+                let saved = rng.clone();
                 for w in st.w[..m].iter_mut() {
                     for wk in w[..steps].iter_mut() {
                         for i in 0..NU {
@@ -449,7 +523,10 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
                     }
                 }
                 let est = Estimate {
-                    rollout,
+                    rollout: Rollout {
+                        policy: self.policy,
+                        dynamics: self.dynamics,
+                    },
                     formula: self.formula,
                     signals: &st.signals,
                     start: Start::Cached {
@@ -465,16 +542,41 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
                     max_steps: n,
                     ..self.adapt
                 };
-                let r = adapt(&cfg, &est, &mut st.head, &mut st.buf).map_err(StepError::Adapt)?;
-                report.adapt = Some(r);
+                match adapt(&cfg, &est, &mut st.head, &mut st.buf) {
+                    Ok(r) => report.adapt = Some(r),
+                    Err(e) => {
+                        st.rng = RngSlot::Seeded(saved);
+                        return Err(StepError::Adapt(e));
+                    }
+                }
                 self.policy.control(st.head.head.view(), &st.lstm.h).u
             }
         };
-        if u.iter().any(|v| !v.is_finite()) {
-            return Err(StepError::NonFiniteControl);
+        Ok((finite(u)?, report))
+    }
+
+    /// The cached LSTM state after the first `t` observed states, rebuilt from the initial
+    /// state with the LSTM update of [`Controller::step`] (the same bits).
+    #[cold]
+    fn rebuild_lstm<
+        const T: usize,
+        const N: usize,
+        const M: usize,
+        const NS: usize,
+        const S: usize,
+        const L: usize,
+        const MT: usize,
+        const G: usize,
+        const W: usize,
+    >(
+        &self,
+        st: &mut ControllerState<NX, NU, NH, T, N, M, NS, CAP, S, L, MT, G, W>,
+        t: usize,
+    ) {
+        st.lstm = st.init;
+        for x in &st.history[..t] {
+            observe(&self.policy.lstm, &self.policy.input.apply(x), &mut st.lstm);
         }
-        st.t += 1;
-        Ok((u, report))
     }
 }
 

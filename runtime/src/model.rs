@@ -131,6 +131,12 @@ pub enum ConfigError {
     Signals(SignalError),
     /// The adaptation defaults (sample count zero, bad optimiser).
     Adapt(Option<OptimError>),
+    /// A value outside the range the runtime supports (see [`ModelConfig::check`]).
+    OutOfRange {
+        /// Which: `input.mean`, `input.std`, `controls.mean`, `controls.std` or
+        /// `adapt.beta`.
+        field: &'static str,
+    },
 }
 
 impl fmt::Display for ConfigError {
@@ -143,6 +149,7 @@ impl fmt::Display for ConfigError {
             ConfigError::Signals(e) => write!(f, "signals: {e}"),
             ConfigError::Adapt(Some(e)) => write!(f, "adaptation: {e}"),
             ConfigError::Adapt(None) => f.write_str("adaptation: sample count must be > 0"),
+            ConfigError::OutOfRange { field } => write!(f, "{field} is out of range"),
         }
     }
 }
@@ -188,11 +195,19 @@ pub const fn model_config_bytes(abi: Abi, cap: usize, ns: usize, nt: usize) -> u
 }
 
 impl<const CAP: usize, const NS: usize, const NT: usize> ModelConfig<CAP, NS, NT> {
-    /// Checks every part.
+    /// Checks every part, so that a model with this configuration runs: the plant
+    /// ([`Bicycle::check`], its control box and parameters within [`Bicycle::LIMIT`]), the
+    /// standardisations (means of magnitude at most [`Standardise::LIMIT`], std in
+    /// [`Standardise::MIN_STD`]`..=`[`Standardise::LIMIT`]), a horizon of at least one step, the formula, the
+    /// signal template against the state and environment dimensions (map parameters within
+    /// [`crate::stl::SignalMap::LIMIT`]) and the signals the formula reads, and the
+    /// adaptation defaults (a sample count of at least one, a valid optimiser, a smooth
+    /// temperature within [`crate::stl::Mode::MIN_BETA`]`..=`[`crate::stl::Mode::MAX_BETA`]). The sample count against
+    /// a controller state's capacity is checked by [`Model::reset`].
     pub fn check(&self) -> Result<(), ConfigError> {
         self.dynamics.check().map_err(ConfigError::Dynamics)?;
-        self.input.check().map_err(ConfigError::Policy)?;
-        self.controls.check().map_err(ConfigError::Policy)?;
+        standardise_in_range(&self.input, "input.mean", "input.std")?;
+        standardise_in_range(&self.controls, "controls.mean", "controls.std")?;
         if self.horizon == 0 {
             return Err(ConfigError::Horizon);
         }
@@ -210,11 +225,37 @@ impl<const CAP: usize, const NS: usize, const NT: usize> ModelConfig<CAP, NS, NT
         if self.adapt.samples == 0 {
             return Err(ConfigError::Adapt(None));
         }
+        if !self.adapt.mode.supported() {
+            return Err(ConfigError::OutOfRange {
+                field: "adapt.beta",
+            });
+        }
         self.adapt
             .optimizer
             .check()
             .map_err(|e| ConfigError::Adapt(Some(e)))
     }
+}
+
+/// Means of magnitude at most [`Standardise::LIMIT`], std in
+/// [`Standardise::MIN_STD`]`..=`[`Standardise::LIMIT`] (NaN fails every comparison).
+fn standardise_in_range<const K: usize>(
+    s: &Standardise<K>,
+    mean: &'static str,
+    std: &'static str,
+) -> Result<(), ConfigError> {
+    let hi = Standardise::<K>::LIMIT;
+    if !s.mean.iter().all(|m| m.abs() <= hi) {
+        return Err(ConfigError::OutOfRange { field: mean });
+    }
+    if !s
+        .std
+        .iter()
+        .all(|v| (Standardise::<K>::MIN_STD..=hi).contains(v))
+    {
+        return Err(ConfigError::OutOfRange { field: std });
+    }
+    Ok(())
 }
 
 /// Why an episode could not start.
@@ -234,6 +275,13 @@ pub enum ResetError {
     },
     /// The encoder produced a non-finite initial LSTM state.
     NonFinite,
+    /// The controller adapts with more disturbance samples than the state holds (or none).
+    SampleCapacity {
+        /// The controller's sample count.
+        samples: u16,
+        /// The state's `M`.
+        capacity: usize,
+    },
 }
 
 impl fmt::Display for ResetError {
@@ -248,6 +296,10 @@ impl fmt::Display for ResetError {
                 )
             }
             ResetError::NonFinite => f.write_str("encoder produced a non-finite initial state"),
+            ResetError::SampleCapacity { samples, capacity } => write!(
+                f,
+                "{samples} adaptation samples asked for, the controller state holds 1 to {capacity}"
+            ),
         }
     }
 }
@@ -330,6 +382,9 @@ impl<
 
     /// Starts an episode of `ctl` (made by [`Model::controller`]) in environment `env`
     /// (parameters for the spec's signals) with encoder input `input` from state `x0`.
+    /// Refuses a state of another horizon, an adapting controller whose sample count the
+    /// state cannot hold, a bad initial state or environment, and an encoder input that gives
+    /// a non-finite initial LSTM state; on `Err` the state is unchanged.
     pub fn reset<
         const T: usize,
         const N: usize,
@@ -353,6 +408,13 @@ impl<
             return Err(ResetError::Horizon {
                 model: self.config.horizon,
                 state: T,
+            });
+        }
+        let samples = ctl.adapt.samples;
+        if matches!(ctl.strategy, Strategy::TfStar(_)) && !(1..=M).contains(&(samples as usize)) {
+            return Err(ResetError::SampleCapacity {
+                samples,
+                capacity: M,
             });
         }
         self.config

@@ -14,6 +14,12 @@ pub struct Standardise<const NX: usize> {
 }
 
 impl<const NX: usize> Standardise<NX> {
+    /// Largest magnitude of a mean or std a model configuration may carry: every state within
+    /// [`crate::dynamics::Bicycle::LIMIT`] then standardises to a finite input.
+    pub const LIMIT: f32 = 1e6;
+    /// Smallest std a model configuration may carry.
+    pub const MIN_STD: f32 = 1e-6;
+
     /// The identity map.
     pub const IDENTITY: Self = Standardise {
         mean: [0.0; NX],
@@ -52,7 +58,7 @@ impl<const NX: usize> Standardise<NX> {
 pub enum PolicyError {
     /// A standardisation mean is not finite or a std not finite and positive.
     BadStandardisation,
-    /// A control bound is not finite or `lo > hi`.
+    /// A control bound is not finite, `lo > hi`, or the box's width or midpoint overflows.
     BadControlBox,
 }
 
@@ -93,11 +99,14 @@ pub struct HeadOut<const NU: usize> {
 }
 
 impl<const NX: usize, const NU: usize, const NH: usize> Policy<'_, NX, NU, NH> {
-    /// Checks the standardisation and the control box.
+    /// Checks the standardisation and the control box (finite bounds, `lo ≤ hi`, and a
+    /// finite width and midpoint, so that [`Policy::control`] is finite for every finite
+    /// head and LSTM state).
     pub fn check(&self) -> Result<(), PolicyError> {
         self.input.check()?;
         let ok = (0..NU).all(|i| {
-            self.u_lo[i].is_finite() && self.u_hi[i].is_finite() && self.u_lo[i] <= self.u_hi[i]
+            let (lo, hi) = (self.u_lo[i], self.u_hi[i]);
+            lo <= hi && (hi - lo).is_finite() && (hi + lo).is_finite()
         });
         if ok {
             Ok(())

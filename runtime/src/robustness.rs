@@ -51,6 +51,7 @@ impl From<StlError> for RobustnessError {
 ///
 /// The trajectory itself is not copied: the signals are evaluated on the history and the
 /// prediction where they lie (`NX` only types the states).
+#[derive(Clone)]
 pub struct TrajectoryBuffers<const NX: usize, const N: usize, const NS: usize, const CAP: usize> {
     sig: [[f32; N]; NS],
     dsig: [[f32; N]; NS],

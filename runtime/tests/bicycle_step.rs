@@ -192,6 +192,41 @@ fn check_state_accepts_the_valid_set_and_names_the_bad_component() {
     assert!(msg.contains("state[3]") && msg.contains('6'), "{msg}");
 }
 
+/// Every component is bounded: `x`, `y` and `ψ` by [`Bicycle::LIMIT`], limits included.
+#[test]
+fn check_state_bounds_position_and_heading() {
+    let b = Bicycle::PAPER;
+    let lim = Bicycle::LIMIT;
+    let past = f32::from_bits(lim.to_bits() + 1);
+    for index in 0..3 {
+        let mut x = [1.0, -3.0, 0.5, 2.0];
+        for v in [lim, -lim] {
+            x[index] = v;
+            assert_eq!(b.check_state(&x), Ok(()), "{x:?}");
+        }
+        for value in [past, 3e38] {
+            x[index] = value;
+            assert_eq!(
+                b.check_state(&x),
+                Err(StateError::AboveMax {
+                    index,
+                    value,
+                    max: lim
+                })
+            );
+            x[index] = -value;
+            assert_eq!(
+                b.check_state(&x),
+                Err(StateError::BelowMin {
+                    index,
+                    value: -value,
+                    min: -lim
+                })
+            );
+        }
+    }
+}
+
 #[test]
 fn check_validates_parameters() {
     assert_eq!(Bicycle::PAPER.check(), Ok(()));
@@ -242,10 +277,61 @@ fn check_validates_parameters() {
             },
             ParamError::NegativeStd { field: "a_std" },
         ),
+        // Beyond the supported magnitudes: a control box of ±3e38 has an infinite width.
+        (
+            Bicycle {
+                u_min: [-3e38, -0.3],
+                u_max: [3e38, 0.3],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "a_min" },
+        ),
+        (
+            Bicycle {
+                u_max: [2e6, 0.3],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "a_max" },
+        ),
+        (
+            Bicycle { v_max: 1.5e6, ..p },
+            ParamError::OutOfDomain { field: "v_max" },
+        ),
+        (
+            Bicycle {
+                disturbance_std: [0.05, 1e7],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "delta_std" },
+        ),
+        (
+            Bicycle { l_r: 1e7, ..p },
+            ParamError::OutOfDomain { field: "l_r" },
+        ),
+        (
+            Bicycle { l_f: 1e-7, ..p },
+            ParamError::OutOfDomain { field: "l_f" },
+        ),
+        (
+            Bicycle { dt: 1e-38, ..p },
+            ParamError::OutOfDomain { field: "dt" },
+        ),
     ];
     for (b, e) in cases {
         assert_eq!(b.check(), Err(e), "{b:?}");
     }
+    // The limits themselves are inside.
+    let edge = Bicycle {
+        l_r: Bicycle::MIN_LENGTH,
+        l_f: Bicycle::LIMIT,
+        dt: Bicycle::MIN_LENGTH,
+        v_min: -Bicycle::LIMIT,
+        v_max: Bicycle::LIMIT,
+        u_min: [-Bicycle::LIMIT, -0.3],
+        u_max: [Bicycle::LIMIT, 0.3],
+        disturbance_std: [Bicycle::LIMIT, 0.0],
+    };
+    assert_eq!(edge.check(), Ok(()));
 }
 
 #[test]
@@ -303,5 +389,62 @@ proptest! {
         prop_assert!(a[0] >= b.u_min[0] && a[0] <= b.u_max[0] && a[1] >= b.u_min[1] && a[1] <= b.u_max[1]);
         let da = b.actuate_vjp(&u, &w, &[1.0, 1.0]);
         prop_assert!(da.iter().all(|v| *v == 0.0 || *v == 1.0));
+    }
+}
+
+/// A value in `[lo, hi]`: either end, or uniform in log scale or linearly in between.
+fn within(lo: f32, hi: f32) -> impl Strategy<Value = f32> {
+    prop_oneof![
+        Just(lo),
+        Just(hi),
+        lo..=hi,
+        (0.0f32..1.0).prop_map(move |t| {
+            if lo > 0.0 {
+                lo * (hi / lo).powf(t)
+            } else {
+                lo + (hi - lo) * t
+            }
+        })
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(4000))]
+
+    /// The limits of `Bicycle::check` and `check_state` are where a step and its VJP stay
+    /// finite: any accepted parameters, any accepted state, any control in the box.
+    #[test]
+    fn accepted_parameters_and_states_step_finitely(
+        l_r in within(Bicycle::MIN_LENGTH, Bicycle::LIMIT),
+        l_f in within(Bicycle::MIN_LENGTH, Bicycle::LIMIT),
+        dt in within(Bicycle::MIN_LENGTH, Bicycle::LIMIT),
+        v in proptest::array::uniform2(within(-Bicycle::LIMIT, Bicycle::LIMIT)),
+        a in proptest::array::uniform2(within(-Bicycle::LIMIT, Bicycle::LIMIT)),
+        d in proptest::array::uniform2(-1.57f32..1.57),
+        pos in proptest::array::uniform3(within(-Bicycle::LIMIT, Bicycle::LIMIT)),
+        tv in 0.0f32..=1.0,
+        tu in proptest::array::uniform2(0.0f32..=1.0),
+        g in proptest::array::uniform4(-1e3f32..1e3),
+    ) {
+        let order = |p: [f32; 2]| if p[0] <= p[1] { p } else { [p[1], p[0]] };
+        let (v, a, d) = (order(v), order(a), order(d));
+        let b = Bicycle {
+            l_r,
+            l_f,
+            dt,
+            v_min: v[0],
+            v_max: v[1],
+            u_min: [a[0], d[0]],
+            u_max: [a[1], d[1]],
+            disturbance_std: [0.05, 0.02],
+        };
+        prop_assert_eq!(b.check(), Ok(()));
+        let x = [pos[0], pos[1], pos[2], v[0] + tv * (v[1] - v[0])];
+        prop_assume!(b.check_state(&x).is_ok());
+        let u = [a[0] + tu[0] * (a[1] - a[0]), d[0] + tu[1] * (d[1] - d[0])];
+        let y = b.step(&x, &u);
+        prop_assert!(y.iter().all(|v| v.is_finite()), "step {b:?} {x:?} {u:?} -> {y:?}");
+        let (dx, du) = b.step_vjp(&x, &u, &g);
+        prop_assert!(dx.iter().chain(&du).all(|v| v.is_finite()), "vjp {x:?} {u:?} -> {dx:?} {du:?}");
     }
 }

@@ -1,6 +1,7 @@
 //! Hostile input for the runtime decoder: raw damage (CRCs left alone) must always be an
 //! `Err`; structure-aware damage (CRCs repaired, so postcard, configuration and tensor checks
-//! run) must decode to a model that then runs, or be a typed `Err` — and nothing panics.
+//! run) must decode to a model that then resets and steps without an error, or be a typed
+//! `Err` — and nothing panics.
 //! Seeds: the golden MLP blob and a small CNN blob.
 
 use proptest::prelude::*;
@@ -9,6 +10,7 @@ use std::sync::Mutex;
 use tfstl::controller::{ControllerState, Strategy};
 use tfstl::encoder::{Cnn, CnnParams, CnnScratch, InitStateParams, MlpEncoder, MlpEncoderTape};
 use tfstl::model::ModelParams;
+use tfstl::model::ResetError;
 use tfstl::nn::{DenseParams, LstmParams, ParamSet};
 use tfstl::weights::{AlignedBlob, BlobError, Body, HEADER_LEN, decode, encode};
 use tfstl_tests::mutate::{self, RawBlob};
@@ -70,39 +72,67 @@ impl Seen {
     }
 }
 
-/// Decodes with both seeds' types; a model that decodes is run (reset, TF*-1 steps).
+/// Decodes with both seeds' types; a model that decodes runs: it resets and steps (TF, TF*-1)
+/// from valid inputs without an error, unless the state cannot hold it (another horizon, more
+/// adaptation samples than four), which reset names. The environment is `[5, …]`, or the zero
+/// environment where the blob's template moves a map out of bounds for that one (the zero
+/// environment gives the maps the decoder checked).
 fn decode_and_run(bytes: &[u8]) -> [Result<(), BlobError>; 2] {
     let a = AlignedBlob::new(bytes);
     let mlp = decode::<Mlp, NH, NE, CAP, NS, NT>(a.bytes()).map(|d| {
-        let env = vec![5.0; d.model.config.env_dim as usize];
         let mut scratch = MlpEncoderTape::zeros();
-        run(&d.model, &env, &[0.5], &mut scratch);
+        run(&d.model, &[0.5], &mut scratch);
     });
     let cnn = decode::<SmallCnn, NH, 4, CAP, NS, NT>(a.bytes()).map(|d| {
-        let env = vec![5.0; d.model.config.env_dim as usize];
         let image = Box::new([[[1.0f32; 64]; 64]; 4]);
         let mut scratch = Box::new(CnnScratch::<4, 17, 4>::zeros());
-        run(&d.model, &env, &image, &mut scratch);
+        run(&d.model, &image, &mut scratch);
     });
     [mlp, cnn]
 }
 
+/// Resets and steps a decoded model; panics (a property failure) on any error a valid input
+/// cannot explain.
 fn run<E: tfstl::model::EnvEncoder<NE2>, const NE2: usize>(
     m: &tfstl::model::Model<'_, E, NH, NE2, CAP, NS, NT>,
-    env: &[f32],
     input: &E::Input,
     scratch: &mut E::Scratch,
 ) {
-    let ctl = m.controller(Strategy::TfStar(1));
-    let mut st = Box::new(State::new());
-    let mut x = [4.5, -3.0, 1.3, 0.8];
-    if m.reset(&ctl, &mut st, env, input, &x, 1, scratch).is_err() {
-        return;
-    }
-    for _ in 0..3 {
-        match ctl.step(&mut st, &x) {
-            Ok((u, _)) => x = tfstl::dynamics::Dynamics::step(&m.config.dynamics, &x, &u),
-            Err(_) => break,
+    let plant = m.config.dynamics;
+    // A valid state: the speed inside the blob's range.
+    let v = 0.8f32.clamp(plant.v_min, plant.v_max);
+    let x0 = [4.5, -3.0, 1.3, v];
+    for strategy in [Strategy::Tf, Strategy::TfStar(1)] {
+        let ctl = m.controller(strategy);
+        let mut st = Box::new(State::new());
+        let mut reset = Err(ResetError::NonFinite);
+        for e in [5.0, 0.0] {
+            let env = vec![e; m.config.env_dim as usize];
+            reset = m.reset(&ctl, &mut st, &env, input, &x0, 1, scratch);
+            if !matches!(reset, Err(ResetError::Environment(_))) {
+                break;
+            }
+        }
+        match reset {
+            Ok(()) => {}
+            Err(ResetError::Horizon { model, .. }) if model != 55 => return,
+            Err(ResetError::SampleCapacity { samples, .. })
+                if !(1..=4).contains(&samples) && strategy != Strategy::Tf =>
+            {
+                continue;
+            }
+            Err(e) => panic!("a decoded blob failed to reset with {strategy:?}: {e:?}"),
+        }
+        let mut x = x0;
+        for t in 0..3 {
+            let (u, _) = ctl.step(&mut st, &x).unwrap_or_else(|e| {
+                panic!("a decoded blob failed step {t} of {strategy:?}: {e:?}")
+            });
+            // The next state from the blob's own plant, while it stays valid.
+            let next = tfstl::dynamics::Dynamics::step(&plant, &x, &u);
+            if tfstl::dynamics::Dynamics::check_state(&plant, &next).is_ok() {
+                x = next;
+            }
         }
     }
 }
@@ -240,6 +270,7 @@ fn repaired_structure_edits_are_typed_errors_or_models() {
         "MissingTensor",
         "TensorShape",
         "NonFinite",
+        "TensorRange",
         "UnexpectedTensor",
         "DuplicateTensor",
         "Malformed",

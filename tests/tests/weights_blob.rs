@@ -286,10 +286,12 @@ fn good_shape(blob: &[u8], name: &str) -> Vec<u32> {
 fn configuration_is_checked() {
     let mut cfg = tiny::config();
     cfg.input.std[2] = 0.0;
-    assert!(matches!(
-        encode(&*tiny::params(), &cfg, &tiny::provenance(), 0),
-        Err(BlobError::Config(ConfigError::Policy(_)))
-    ));
+    assert_eq!(
+        encode(&*tiny::params(), &cfg, &tiny::provenance(), 0).map(|_| ()),
+        Err(BlobError::Config(ConfigError::OutOfRange {
+            field: "input.std"
+        }))
+    );
     // A blob whose body carries the bad config (written around the encoder's check).
     let good = blob();
     let key = Header::parse(&good).unwrap().key;

@@ -122,8 +122,18 @@ impl Bicycle {
     /// 20 ulp at 5 m/s, so measured or converted states that round just past a limit pass.
     pub const V_TOL: f32 = 1e-5;
 
-    /// Checks the parameters: all finite; `l_r`, `l_f`, `dt` > 0; `v_min ≤ v_max`;
-    /// `u_min ≤ u_max`; steering bounds inside (−π/2, π/2); standard deviations ≥ 0.
+    /// Largest magnitude of every parameter, and of a state's `x`, `y` and `ψ`
+    /// ([`Dynamics::check_state`]): far beyond any vehicle, and small enough that every
+    /// intermediate of a step, its VJP and the signals and standardisation downstream stay
+    /// finite (a control box of ±3e38 would have an infinite width).
+    pub const LIMIT: f32 = 1e6;
+
+    /// Smallest `l_r`, `l_f` and `dt`: the heading change `S sin β / l_r` stays finite.
+    pub const MIN_LENGTH: f32 = 1e-6;
+
+    /// Checks the parameters: all finite, of magnitude at most [`Bicycle::LIMIT`]; `l_r`, `l_f`,
+    /// `dt` > 0 and at least [`Bicycle::MIN_LENGTH`]; `v_min ≤ v_max`; `u_min ≤ u_max`; steering
+    /// bounds inside (−π/2, π/2); standard deviations ≥ 0.
     pub fn check(&self) -> Result<(), ParamError> {
         let named = [
             ("l_r", self.l_r),
@@ -143,9 +153,17 @@ impl Bicycle {
                 return Err(ParamError::NotFinite { field });
             }
         }
+        for (field, v) in named {
+            if v.abs() > Self::LIMIT {
+                return Err(ParamError::OutOfDomain { field });
+            }
+        }
         for (field, v) in [("l_r", self.l_r), ("l_f", self.l_f), ("dt", self.dt)] {
             if v <= 0.0 {
                 return Err(ParamError::NotPositive { field });
+            }
+            if v < Self::MIN_LENGTH {
+                return Err(ParamError::OutOfDomain { field });
             }
         }
         for (field, lo, hi) in [
@@ -290,11 +308,26 @@ impl Dynamics<4, 2> for Bicycle {
         ([gx, gy, gpsi + g_th, g_v], [g_a, g_delta])
     }
 
-    /// `x, y, ψ` finite; `V` finite and in `[v_min − V_TOL, v_max + V_TOL]`.
+    /// Every component finite; `x, y, ψ` of magnitude at most [`Bicycle::LIMIT`]; `V` in
+    /// `[v_min − V_TOL, v_max + V_TOL]`.
     fn check_state(&self, x: &[f32; 4]) -> Result<(), StateError> {
-        for (index, v) in x.iter().enumerate() {
-            if !v.is_finite() {
+        for (index, &value) in x.iter().enumerate() {
+            if !value.is_finite() {
                 return Err(StateError::NotFinite { index });
+            }
+            if index < 3 && value < -Self::LIMIT {
+                return Err(StateError::BelowMin {
+                    index,
+                    value,
+                    min: -Self::LIMIT,
+                });
+            }
+            if index < 3 && value > Self::LIMIT {
+                return Err(StateError::AboveMax {
+                    index,
+                    value,
+                    max: Self::LIMIT,
+                });
             }
         }
         let value = x[3];

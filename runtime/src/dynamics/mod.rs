@@ -135,7 +135,8 @@ pub enum ParamError {
         /// Parameter name.
         field: &'static str,
     },
-    /// The named range leaves the domain where the model is defined.
+    /// The named value leaves the domain where the model is defined (or where its arithmetic
+    /// stays finite: see [`Bicycle::LIMIT`]).
     OutOfDomain {
         /// Parameter name.
         field: &'static str,

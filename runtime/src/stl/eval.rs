@@ -22,6 +22,24 @@ pub enum Mode {
     },
 }
 
+impl Mode {
+    /// Smallest smooth temperature a configuration may carry: `max_β` of `k` values exceeds
+    /// their max by up to `ln(k)/β`, so values stay within about `1e7` of the exact ones.
+    pub const MIN_BETA: f32 = 1e-6;
+    /// Largest smooth temperature a configuration may carry (above it the smooth semantics are
+    /// the exact ones in `f32` for any two values more than `1e-4` apart).
+    pub const MAX_BETA: f32 = 1e6;
+
+    /// Whether a configuration may carry this mode: exact, or smooth with `β` in
+    /// [`Mode::MIN_BETA`]`..=`[`Mode::MAX_BETA`].
+    pub fn supported(&self) -> bool {
+        match *self {
+            Mode::Exact => true,
+            Mode::Smooth { beta } => (Self::MIN_BETA..=Self::MAX_BETA).contains(&beta),
+        }
+    }
+}
+
 /// A signal matrix laid out `[signal][t]`: `data[i * n + t]` is signal `i` at sample `t`.
 #[derive(Clone, Copy, Debug)]
 pub struct Signals<'a> {
@@ -211,6 +229,7 @@ impl<'a> Workspace<'a> {
 /// assert_eq!(rho, 0.5);
 /// # Ok::<(), Box<dyn core::error::Error>>(())
 /// ```
+#[derive(Clone)]
 pub struct StlScratch<const CAP: usize, const N: usize> {
     traces: [[[f32; N]; CAP]; 2],
     rows: [[f32; N]; SCRATCH_ROWS],

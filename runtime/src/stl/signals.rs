@@ -55,8 +55,8 @@ pub enum SignalMap {
 pub enum SignalError {
     /// A map reads a state component at or past the state dimension.
     ComponentOutOfRange,
-    /// A parameter (centre, radius, corner, weight) is not finite, a radius is negative or a box
-    /// has `hi < lo`.
+    /// A parameter (centre, radius, corner, weight) is not finite or beyond
+    /// [`SignalMap::LIMIT`], a radius is negative or a box has `hi < lo`.
     BadParameter,
     /// More signals than the set's capacity.
     CapacityExceeded,
@@ -81,9 +81,15 @@ impl fmt::Display for SignalError {
 impl core::error::Error for SignalError {}
 
 impl SignalMap {
-    /// Checks the map against a state dimension `nx`.
+    /// Largest magnitude of a map's parameters (centre, radius, corners, weights, bias): with
+    /// states within [`crate::dynamics::Bicycle::LIMIT`] every signal stays finite (an affine
+    /// map of weights ±3e38 would sum infinities of both signs to NaN).
+    pub const LIMIT: f32 = 1e6;
+
+    /// Checks the map against a state dimension `nx`: components it reads exist, parameters
+    /// are of magnitude at most [`SignalMap::LIMIT`], radii are ≥ 0 and boxes have `lo ≤ hi`.
     pub fn check(&self, nx: usize) -> Result<(), SignalError> {
-        let fin = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        let bounded = |v: &[f32]| v.iter().all(|x| x.abs() <= Self::LIMIT);
         let (ok_idx, ok_par) = match *self {
             SignalMap::Component { index } => ((index as usize) < nx, true),
             SignalMap::Circle {
@@ -93,15 +99,15 @@ impl SignalMap {
                 radius,
             } => (
                 (x as usize) < nx && (y as usize) < nx,
-                fin(&centre) && radius.is_finite() && radius >= 0.0,
+                bounded(&centre) && bounded(&[radius]) && radius >= 0.0,
             ),
             SignalMap::Box { x, y, lo, hi } => (
                 (x as usize) < nx && (y as usize) < nx,
-                fin(&lo) && fin(&hi) && lo[0] <= hi[0] && lo[1] <= hi[1],
+                bounded(&lo) && bounded(&hi) && lo[0] <= hi[0] && lo[1] <= hi[1],
             ),
             SignalMap::Affine { weights, bias } => (
                 weights[nx.min(MAX_STATE)..].iter().all(|w| *w == 0.0),
-                fin(&weights) && bias.is_finite(),
+                bounded(&weights) && bounded(&[bias]),
             ),
         };
         if !ok_idx {

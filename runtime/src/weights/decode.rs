@@ -65,7 +65,7 @@ impl<
 
     fn read(t: &mut TensorReader<'a>) -> Result<Self, BlobError> {
         let n = CNN_ENCODER;
-        Ok(Cnn {
+        let cnn = Cnn {
             conv1_w: t.get(n[0], &[C1, C, K, K])?,
             conv1_b: t.get(n[1], &[C1])?,
             bn_weight: t.get(n[2], &[C1])?,
@@ -74,7 +74,12 @@ impl<
             bn_var: t.get(n[5], &[C1])?,
             conv2_w: t.get(n[6], &[C1, K, K])?,
             conv2_b: t.get(n[7], &[1])?,
-        })
+        };
+        // A variance below zero would take the square root of a negative number.
+        if cnn.bn_var.iter().any(|&v| v < 0.0) {
+            return Err(BlobError::TensorRange { name: n[5] });
+        }
+        Ok(cnn)
     }
 }
 
@@ -161,8 +166,10 @@ pub fn check_key<
 }
 
 /// Decodes and validates a blob: header (magic, version, CRC), shape key against the type
-/// parameters, length, body CRC, the postcard body, the configuration, and every tensor
-/// (name, shape, alignment, finiteness). The weights are not copied: `blob` must start at a
+/// parameters, length, body CRC, the postcard body, the configuration
+/// ([`ModelConfig::check`]), and every tensor (name, shape, finiteness, range, alignment). A
+/// blob that decodes runs: [`Model::reset`] and the controller's steps from valid inputs do
+/// not fail on anything the blob carries. The weights are not copied: `blob` must start at a
 /// 16-byte-aligned address for the tensors to be viewed in place (otherwise
 /// [`BlobError::Misaligned`]).
 pub fn decode<
@@ -234,6 +241,8 @@ pub fn decode<
     );
     let head = dense(&mut t, HEAD[0], HEAD[1])?;
     t.finish()?;
+    // `config.check` made the standardisation and the control box ones `Policy::check`
+    // accepts.
     let (u_lo, u_hi) = config.dynamics.control_bounds();
     let policy = Policy {
         lstm,
@@ -242,9 +251,6 @@ pub fn decode<
         u_lo,
         u_hi,
     };
-    policy
-        .check()
-        .map_err(|e| BlobError::Config(crate::model::ConfigError::Policy(e)))?;
     Ok(Decoded {
         header,
         model: Model {

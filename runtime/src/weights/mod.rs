@@ -162,6 +162,12 @@ pub enum BlobError {
         /// Its name.
         name: &'static str,
     },
+    /// A tensor holds a value of magnitude above [`tensors::TENSOR_LIMIT`] (or, for a
+    /// BatchNorm variance, a negative one).
+    TensorRange {
+        /// Its name.
+        name: &'static str,
+    },
     /// The body has a tensor the model does not use.
     UnexpectedTensor,
     /// Two tensors share a name.
@@ -228,6 +234,9 @@ impl fmt::Display for BlobError {
             ),
             BlobError::NonFinite { name } => {
                 write!(f, "blob tensor `{name}` holds NaN or infinity")
+            }
+            BlobError::TensorRange { name } => {
+                write!(f, "blob tensor `{name}` holds a value out of range")
             }
             BlobError::UnexpectedTensor => f.write_str("blob has tensors this model does not use"),
             BlobError::DuplicateTensor => f.write_str("blob has two tensors with one name"),

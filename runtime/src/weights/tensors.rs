@@ -40,6 +40,11 @@ pub const LSTM: [&str; 4] = ["lstm.w_ih", "lstm.w_hh", "lstm.b_ih", "lstm.b_hh"]
 /// Tensor names of the head.
 pub const HEAD: [&str; 2] = ["head.w", "head.b"];
 
+/// Largest magnitude of a weight: trained weights are of order 1, and with every weight and
+/// state within bounds the forward passes stay finite (products of weights near `f32::MAX`
+/// with states would sum infinities of both signs to NaN).
+pub const TENSOR_LIMIT: f32 = 1e6;
+
 /// A tensor shape.
 pub type Shape = heapless::Vec<u32, MAX_RANK>;
 
@@ -150,19 +155,19 @@ impl<'a> TensorList<'a> {
     }
 }
 
-/// Reads typed views out of a body's tensors, checking name, shape, alignment and finiteness,
-/// and that every tensor is used exactly once.
+/// Reads typed views out of a body's tensors, checking name, shape, alignment, finiteness and
+/// range, and that every tensor is used exactly once.
 pub struct TensorReader<'a> {
     list: TensorList<'a>,
+    /// Bit `i`: tensor `i` was read (a [`TensorList`] has at most [`MAX_TENSORS`] < 64).
     used: u64,
 }
+
+const _: () = assert!(MAX_TENSORS < 64);
 
 impl<'a> TensorReader<'a> {
     /// Wraps the tensors of a body; rejects duplicate names.
     pub fn new(list: TensorList<'a>) -> Result<Self, BlobError> {
-        if list.len() > 64 {
-            return Err(BlobError::TooManyTensors);
-        }
         for (i, t) in list.iter().enumerate() {
             if list.iter().take(i).any(|u| u.name == t.name) {
                 return Err(BlobError::DuplicateTensor);
@@ -191,11 +196,17 @@ impl<'a> TensorReader<'a> {
         if !ok_shape {
             return Err(BlobError::TensorShape { name });
         }
-        if t.data
+        let values = t
+            .data
             .chunks_exact(4)
-            .any(|c| !f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite())
-        {
-            return Err(BlobError::NonFinite { name });
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+        for v in values {
+            if !v.is_finite() {
+                return Err(BlobError::NonFinite { name });
+            }
+            if v.abs() > TENSOR_LIMIT {
+                return Err(BlobError::TensorRange { name });
+            }
         }
         if cfg!(target_endian = "big") {
             return Err(BlobError::BigEndianHost);
@@ -208,11 +219,7 @@ impl<'a> TensorReader<'a> {
 
     /// Errs when a tensor was not read.
     pub fn finish(&self) -> Result<(), BlobError> {
-        let all = if self.list.len() == 64 {
-            u64::MAX
-        } else {
-            (1u64 << self.list.len()) - 1
-        };
+        let all = (1u64 << self.list.len()) - 1;
         if self.used != all {
             return Err(BlobError::UnexpectedTensor);
         }
