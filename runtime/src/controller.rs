@@ -418,8 +418,11 @@ impl<D: Dynamics<NX, NU>, const NX: usize, const NU: usize, const NH: usize, con
     /// same LSTM code on the same inputs: the same bits, for up to `t` LSTM steps on the error
     /// path only). The adaptation buffers are scratch (the open-loop plan, written at `t = 0`
     /// only, is replanned by the retry). An adaptation changes the head only when it returns
-    /// `Ok` ([`adapt`]), and with a policy [`Policy::check`] accepts a finite head gives a
-    /// finite control wherever the head on entry did, which the step checks before adapting.
+    /// `Ok` ([`adapt`]), and keeps a new head only when the prediction from the current state
+    /// is finite at it; that prediction's first control is the one the step returns. So with a
+    /// plant that carries a non-finite control into its state (the bicycle does), the control
+    /// after an adaptation is finite when the one before it was, which the step checks before
+    /// adapting.
     pub fn step<
         const T: usize,
         const N: usize,

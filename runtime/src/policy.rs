@@ -100,8 +100,8 @@ pub struct HeadOut<const NU: usize> {
 
 impl<const NX: usize, const NU: usize, const NH: usize> Policy<'_, NX, NU, NH> {
     /// Checks the standardisation and the control box (finite bounds, `lo ≤ hi`, and a
-    /// finite width and midpoint, so that [`Policy::control`] is finite for every finite
-    /// head and LSTM state).
+    /// finite width and midpoint, so that [`Policy::control`] is finite whenever the head's
+    /// output is not NaN: `tanh` takes an infinite one to ±1).
     pub fn check(&self) -> Result<(), PolicyError> {
         self.input.check()?;
         let ok = (0..NU).all(|i| {

@@ -4,7 +4,7 @@
 
 mod bicycle_ref;
 
-use bicycle_ref::{Points, Ref, TWISTY};
+use bicycle_ref::{FLOOR, Points, Ref, TWISTY};
 use proptest::prelude::*;
 use tfstl::dynamics::{Bicycle, Dynamics, ParamError, StateError};
 
@@ -43,7 +43,7 @@ fn random_state(p: &mut Points, b: &Bicycle) -> ([f32; 4], [f32; 2]) {
 
 #[test]
 fn step_matches_rk4_of_the_ode() {
-    for (b, seed) in [(Bicycle::PAPER, 10u64), (TWISTY, 11)] {
+    for (b, seed) in [(Bicycle::PAPER, 10u64), (TWISTY, 11), (FLOOR, 12)] {
         let r = Ref::of(&b);
         let mut p = Points(seed);
         let mut saturated = 0;
@@ -90,7 +90,7 @@ fn step_matches_rk4_on_the_edge_cases() {
 
 #[test]
 fn step_matches_the_f64_closed_form() {
-    for (b, seed) in [(Bicycle::PAPER, 20u64), (TWISTY, 21)] {
+    for (b, seed) in [(Bicycle::PAPER, 20u64), (TWISTY, 21), (FLOOR, 22)] {
         let r = Ref::of(&b);
         let mut p = Points(seed);
         for _ in 0..5000 {
@@ -103,6 +103,46 @@ fn step_matches_the_f64_closed_form() {
             );
         }
     }
+}
+
+/// Steering past a right angle: the step is that of β = atan(k tan δ), π-periodic in δ.
+#[test]
+fn step_beyond_a_right_angle_matches_the_closed_form() {
+    for (b, seed) in [(Bicycle::PAPER, 23u64), (TWISTY, 24)] {
+        let r = Ref::of(&b);
+        let mut p = Points(seed);
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        for i in 0..2000 {
+            let (x, u) = random_state(&mut p, &b);
+            let d = p.range(half_pi + 1e-3, std::f64::consts::PI);
+            let u = [u[0], if i % 2 == 0 { d } else { -d } as f32];
+            let want = r.step(widen(x), [u[0] as f64, u[1] as f64]);
+            let got = b.step(&x, &u);
+            assert!(
+                rel_close(got, want, TOL_CLOSED),
+                "x {x:?} u {u:?} got {got:?} want {want:?}"
+            );
+        }
+    }
+}
+
+/// The speed floor: a braking step reaches `v_min > 0` and then keeps it.
+#[test]
+fn distance_with_a_speed_floor() {
+    let b = FLOOR;
+    let r = Ref::of(&b);
+    // 2 m/s − 3 m/s² reaches 1 m/s at τ = 1/3 s: (1/3)·1.5 + (1/6)·1 = 2/3 m.
+    assert!((b.distance(2.0, -3.0) as f64 - 2.0 / 3.0).abs() < 1e-6);
+    assert_eq!(b.step(&[0.0, 0.0, 0.0, 2.0], &[-3.0, 0.0])[3], 1.0);
+    let mut p = Points(31);
+    let mut floored = 0;
+    for _ in 0..2000 {
+        let (v, a) = (p.range(0.0, 5.0) as f32, p.range(-4.0, 4.0) as f32);
+        let want = r.distance(v as f64, a as f64);
+        assert!((b.distance(v, a) as f64 - want).abs() < 1e-6, "v {v} a {a}");
+        floored += usize::from(v.clamp(1.0, 4.0) + a * b.dt < 1.0);
+    }
+    assert!(floored > 100, "{floored}");
 }
 
 #[test]

@@ -4,7 +4,7 @@
 
 mod bicycle_ref;
 
-use bicycle_ref::{Points, Ref, TWISTY};
+use bicycle_ref::{FLOOR, Points, Ref, TWISTY};
 use tfstl::dynamics::{Bicycle, Dynamics};
 
 // ---- tolerance table (this file) ----
@@ -161,6 +161,40 @@ fn random_points_paper() {
 #[test]
 fn random_points_twisty_arcs() {
     random_points(&TWISTY, 2);
+}
+
+#[test]
+fn random_points_speed_floor() {
+    random_points(&FLOOR, 3);
+}
+
+/// Steering past a right angle (|δ| > π/2, reachable where noise or a wide box takes it
+/// there): β = atan(k tan δ) is π-periodic, and the Jacobian is the one of that.
+#[test]
+fn steering_beyond_a_right_angle() {
+    let b = TWISTY;
+    let r = Ref::of(&b);
+    let mut p = Points(4);
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    let mut checked = 0;
+    while checked < 400 {
+        let d = p.range(half_pi + 0.05, std::f64::consts::PI - 0.05);
+        let d = if checked % 2 == 0 { d } else { -d };
+        let x = [
+            p.range(-10.0, 10.0) as f32,
+            p.range(-10.0, 10.0) as f32,
+            p.range(-std::f64::consts::PI, std::f64::consts::PI) as f32,
+            p.range(r.lo, r.hi) as f32,
+        ];
+        let u = [p.range(-3.0, 3.0) as f32, d as f32];
+        let v_end = x[3] as f64 + u[0] as f64 * r.dt;
+        let near = |q: f64| (q - r.lo).abs() < KINK_MARGIN || (q - r.hi).abs() < KINK_MARGIN;
+        if near(x[3] as f64) || near(v_end) {
+            continue;
+        }
+        check_at(&b, x, u, C, "|delta| > pi/2");
+        checked += 1;
+    }
 }
 
 #[test]

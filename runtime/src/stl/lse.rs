@@ -104,6 +104,8 @@ pub(crate) fn sliding(
     rows: &mut [f32],
     w: usize,
 ) {
+    // A width of 0 would never advance the block loop below.
+    debug_assert!(w >= 1, "window width 0");
     let n = x.len();
     if w >= n {
         return suffix(sm, sigma, x, y);
@@ -125,6 +127,7 @@ pub(crate) fn sliding(
             acc = sm.push(acc, sigma * x[j]);
             (y[j], hs[j]) = (acc.m, acc.s);
         }
+        debug_assert!(k1 > k0, "the block loop advances");
         k0 = k1;
     }
     // Window i = suffix of i's block, merged with the next block's prefix up to its end.
@@ -251,6 +254,8 @@ pub(crate) fn window_vjp(
             return;
         }
     };
+    // A width of 0 would never advance the block loop below.
+    debug_assert!(w >= 1, "window width 0");
     let (pq, rest) = rows.split_at_mut(n);
     let (pa, rest) = rest.split_at_mut(n);
     let (sq, rest) = rest.split_at_mut(n);
@@ -270,6 +275,7 @@ pub(crate) fn window_vjp(
             acc = sm.add(acc, yv, c);
             (sq[i], sa[i]) = (acc.q, acc.a);
         }
+        debug_assert!(k1 > k0, "the block loop advances");
         k0 = k1;
     }
     // Windows covering j: [j + 1 − w, j] = prefix of j's block, plus the previous block's

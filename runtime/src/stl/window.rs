@@ -26,6 +26,8 @@ pub(crate) fn vh_suffix<O: Agg>(o: O, x: &[f32], y: &mut [f32]) {
 
 /// `y[i] = join x[i ..= min(i + w − 1, n − 1)]` for `w ≥ 1`; uses `rows[..n]` as scratch.
 pub(crate) fn vh_sliding<O: Agg>(o: O, x: &[f32], y: &mut [f32], rows: &mut [f32], w: usize) {
+    // A width of 0 would never advance the block loops below.
+    debug_assert!(w >= 1, "window width 0");
     let n = x.len();
     if w >= n {
         return vh_suffix(o, x, y);
@@ -47,6 +49,7 @@ pub(crate) fn vh_sliding<O: Agg>(o: O, x: &[f32], y: &mut [f32], rows: &mut [f32
             acc = o.join(x[j], acc);
             y[j] = acc;
         }
+        debug_assert!(k1 > k0, "the block loop advances");
         k0 = k1;
     }
     // Full windows [i, i + w − 1], i not a block start: slice zips so the host vectorises.
@@ -59,7 +62,9 @@ pub(crate) fn vh_sliding<O: Agg>(o: O, x: &[f32], y: &mut [f32], rows: &mut [f32
         for (yi, &ge) in ys.iter_mut().zip(gs) {
             *yi = o.join(*yi, ge);
         }
-        k0 += w;
+        let next = k0 + w;
+        debug_assert!(next > k0, "the window loop advances");
+        k0 = next;
     }
     // Clipped windows [i, n − 1] that end in a later block than i's.
     let last = (n - 1) / w * w;

@@ -125,6 +125,15 @@ pub const TWISTY: Bicycle = Bicycle {
     disturbance_std: [0.05, 0.02],
 };
 
+/// A bicycle with a speed floor above zero (`v_min = 1`), so the lower saturation's
+/// distance `v_min·τ'` (the time after reaching the floor) is not zero; both other plants have
+/// `v_min = 0`.
+pub const FLOOR: Bicycle = Bicycle {
+    v_min: 1.0,
+    v_max: 4.0,
+    ..Bicycle::PAPER
+};
+
 /// Tiny deterministic generator for test points (SplitMix64 → f64 in [0, 1)).
 pub struct Points(pub u64);
 
