@@ -175,6 +175,78 @@ fn shape_key_against_the_build() {
     );
 }
 
+/// Every field of the shape key has its own check, each with its exact error: the key's
+/// dimensions against the build (state, control, image, code, encoder kind), the capacities
+/// (template terms), and the body-derived fields against the body (horizon, signals, terms).
+#[test]
+fn every_shape_key_field_is_checked() {
+    let b = blob();
+    let mismatch = |field, expected: usize, found: usize| {
+        Err(BlobError::ShapeMismatch {
+            field,
+            expected: expected as u32,
+            found: found as u32,
+        })
+    };
+    let cases: [(fn(&mut Header), Result<(), BlobError>); 8] = [
+        (|h| h.key.nx = 5, mismatch(ShapeField::Nx, 4, 5)),
+        (|h| h.key.nu = 3, mismatch(ShapeField::Nu, 2, 3)),
+        (|h| h.key.image = 64, mismatch(ShapeField::Image, 0, 64)),
+        (
+            |h| h.key.code = NE as u16 + 1,
+            mismatch(ShapeField::Code, NE, NE + 1),
+        ),
+        (
+            |h| h.key.horizon = 54,
+            Err(BlobError::Inconsistent {
+                field: ShapeField::Horizon,
+            }),
+        ),
+        (
+            |h| h.key.signals = 3,
+            Err(BlobError::Inconsistent {
+                field: ShapeField::Signals,
+            }),
+        ),
+        (
+            |h| h.key.terms = 1,
+            Err(BlobError::Inconsistent {
+                field: ShapeField::Terms,
+            }),
+        ),
+        (
+            |h| h.key.nodes = 14,
+            Err(BlobError::Inconsistent {
+                field: ShapeField::Nodes,
+            }),
+        ),
+    ];
+    for (edit, want) in cases {
+        let m = with_header(&b, edit);
+        assert_eq!(dec(&m), want, "{:?}", Header::parse(&m).unwrap().key);
+    }
+    // The blob itself, against builds with other encoders and capacities.
+    let a = AlignedBlob::new(&b);
+    let e = decode::<tfstl::encoder::PaperCnn, NH, 64, CAP, NS, NT>(a.bytes()).unwrap_err();
+    assert_eq!(
+        e,
+        BlobError::ShapeMismatch {
+            field: ShapeField::Encoder,
+            expected: encoder_kind::CNN as u32,
+            found: encoder_kind::MLP as u32,
+        }
+    );
+    let e = decode::<Enc, NH, NE, CAP, NS, 1>(a.bytes()).unwrap_err();
+    assert_eq!(
+        e,
+        BlobError::CapacityExceeded {
+            field: ShapeField::Terms,
+            capacity: 1,
+            found: 2
+        }
+    );
+}
+
 #[test]
 fn length_and_checksum() {
     let b = blob();
