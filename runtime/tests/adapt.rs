@@ -584,7 +584,6 @@ fn a_step_to_a_non_finite_head_is_undone() {
         max_steps: 3,
         optimizer: Optimizer::Sgd(sgd),
         mode: Mode::Exact,
-        ..Default::default()
     };
     let mut head = Box::new(HeadState::new());
     head.reset(w.head.view());

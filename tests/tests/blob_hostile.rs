@@ -155,6 +155,7 @@ fn after_body(e: &BlobError) -> bool {
             | BlobError::MissingTensor { .. }
             | BlobError::TensorShape { .. }
             | BlobError::NonFinite { .. }
+            | BlobError::TensorRange { .. }
             | BlobError::Misaligned { .. }
             | BlobError::UnexpectedTensor
             | BlobError::DuplicateTensor
