@@ -14,7 +14,8 @@ use tfstl::robustness::{TrajectoryBuffers, robustness};
 use tfstl::stl::Mode;
 use tfstl::weights::{AlignedBlob, decode};
 
-/// Disturbance samples the controller state holds (TF* uses `min(adapt.samples, M)`).
+/// Disturbance samples the controller state holds (TF* refuses a blob that asks for more, at
+/// reset).
 pub const MAX_SAMPLES: usize = 64;
 
 /// One episode's inputs.
