@@ -677,3 +677,99 @@ fn lock_step_buffers_change_no_bit_for_any_sample_count() {
         assert_eq!(head_bits(&h1), head_bits(&h2), "{m} samples: the head");
     }
 }
+
+/// The bicycle, whose step number `at` (counted from 0) returns NaN; counts them.
+struct StepFailsAt {
+    at: usize,
+    calls: std::cell::Cell<usize>,
+}
+
+impl Dynamics<4, 2> for StepFailsAt {
+    fn dt(&self) -> f32 {
+        Bicycle::PAPER.dt()
+    }
+    fn control_bounds(&self) -> ([f32; 2], [f32; 2]) {
+        Bicycle::PAPER.control_bounds()
+    }
+    fn disturbance_std(&self) -> [f32; 2] {
+        Bicycle::PAPER.disturbance_std()
+    }
+    fn step(&self, x: &[f32; 4], u: &[f32; 2]) -> [f32; 4] {
+        let k = self.calls.get();
+        self.calls.set(k + 1);
+        if k == self.at {
+            [f32::NAN; 4]
+        } else {
+            Bicycle::PAPER.step(x, u)
+        }
+    }
+    fn step_vjp(&self, x: &[f32; 4], u: &[f32; 2], d: &[f32; 4]) -> ([f32; 4], [f32; 2]) {
+        Bicycle::PAPER.step_vjp(x, u, d)
+    }
+    fn check_state(&self, x: &[f32; 4]) -> Result<(), StateError> {
+        Bicycle::PAPER.check_state(x)
+    }
+}
+
+/// An error in the first gradient (a rollout it repeats meets a NaN state) comes before any
+/// optimiser step: it is returned as the error, with the head as it was, not taken for a step
+/// to undo.
+#[test]
+fn an_error_before_the_first_step_is_returned() {
+    use tfstl::adapt::AdaptError;
+    use tfstl::robustness::RobustnessError;
+    use tfstl::stl::StlError;
+    let cfg = AdaptConfig {
+        samples: M as u16,
+        max_steps: 3,
+        ..Default::default()
+    };
+    // The plant steps of the first estimate; the first gradient's come next.
+    let count = StepFailsAt {
+        at: usize::MAX,
+        calls: std::cell::Cell::new(0),
+    };
+    let r = adapt_from(
+        &count,
+        &AdaptConfig {
+            max_steps: 0,
+            ..cfg
+        },
+        &mut trained(),
+    );
+    assert!(r.rho_before < 0.0, "{r:?}");
+    let first = count.calls.get();
+    let plant = StepFailsAt {
+        at: first,
+        calls: std::cell::Cell::new(0),
+    };
+    let w = Weights::random(11);
+    let policy = w.policy();
+    let s = lstm_state(7);
+    let signals = signals();
+    let formula = formula();
+    let dist = disturbances(5);
+    let est = Estimate {
+        rollout: Rollout {
+            policy: &policy,
+            dynamics: &plant,
+        },
+        formula: &formula,
+        signals: &signals,
+        start: Start::Cached { x: x0(), state: &s },
+        history: &[x0()],
+        w: &dist,
+        steps: T,
+        mode: cfg.mode,
+    };
+    let mut head = trained();
+    let got = adapt(&cfg, &est, &mut head, &mut Box::new(Buf::new()));
+    assert_eq!(
+        got,
+        Err(AdaptError::Robustness(RobustnessError::Stl(
+            StlError::NanSignal
+        )))
+    );
+    assert!(plant.calls.get() > first, "the gradient re-rolled a sample");
+    assert_eq!(head_bits(&head), head_bits(&trained()));
+}
