@@ -4,7 +4,7 @@
 
 mod bicycle_ref;
 
-use bicycle_ref::{Points, Ref, TWISTY};
+use bicycle_ref::{FLOOR, Points, Ref, TWISTY};
 use proptest::prelude::*;
 use tfstl::dynamics::{Bicycle, Dynamics, ParamError, StateError};
 
@@ -43,7 +43,7 @@ fn random_state(p: &mut Points, b: &Bicycle) -> ([f32; 4], [f32; 2]) {
 
 #[test]
 fn step_matches_rk4_of_the_ode() {
-    for (b, seed) in [(Bicycle::PAPER, 10u64), (TWISTY, 11)] {
+    for (b, seed) in [(Bicycle::PAPER, 10u64), (TWISTY, 11), (FLOOR, 12)] {
         let r = Ref::of(&b);
         let mut p = Points(seed);
         let mut saturated = 0;
@@ -90,7 +90,7 @@ fn step_matches_rk4_on_the_edge_cases() {
 
 #[test]
 fn step_matches_the_f64_closed_form() {
-    for (b, seed) in [(Bicycle::PAPER, 20u64), (TWISTY, 21)] {
+    for (b, seed) in [(Bicycle::PAPER, 20u64), (TWISTY, 21), (FLOOR, 22)] {
         let r = Ref::of(&b);
         let mut p = Points(seed);
         for _ in 0..5000 {
@@ -103,6 +103,46 @@ fn step_matches_the_f64_closed_form() {
             );
         }
     }
+}
+
+/// Steering past a right angle: the step is that of β = atan(k tan δ), π-periodic in δ.
+#[test]
+fn step_beyond_a_right_angle_matches_the_closed_form() {
+    for (b, seed) in [(Bicycle::PAPER, 23u64), (TWISTY, 24)] {
+        let r = Ref::of(&b);
+        let mut p = Points(seed);
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        for i in 0..2000 {
+            let (x, u) = random_state(&mut p, &b);
+            let d = p.range(half_pi + 1e-3, std::f64::consts::PI);
+            let u = [u[0], if i % 2 == 0 { d } else { -d } as f32];
+            let want = r.step(widen(x), [u[0] as f64, u[1] as f64]);
+            let got = b.step(&x, &u);
+            assert!(
+                rel_close(got, want, TOL_CLOSED),
+                "x {x:?} u {u:?} got {got:?} want {want:?}"
+            );
+        }
+    }
+}
+
+/// The speed floor: a braking step reaches `v_min > 0` and then keeps it.
+#[test]
+fn distance_with_a_speed_floor() {
+    let b = FLOOR;
+    let r = Ref::of(&b);
+    // 2 m/s − 3 m/s² reaches 1 m/s at τ = 1/3 s: (1/3)·1.5 + (1/6)·1 = 2/3 m.
+    assert!((b.distance(2.0, -3.0) as f64 - 2.0 / 3.0).abs() < 1e-6);
+    assert_eq!(b.step(&[0.0, 0.0, 0.0, 2.0], &[-3.0, 0.0])[3], 1.0);
+    let mut p = Points(31);
+    let mut floored = 0;
+    for _ in 0..2000 {
+        let (v, a) = (p.range(0.0, 5.0) as f32, p.range(-4.0, 4.0) as f32);
+        let want = r.distance(v as f64, a as f64);
+        assert!((b.distance(v, a) as f64 - want).abs() < 1e-6, "v {v} a {a}");
+        floored += usize::from(v.clamp(1.0, 4.0) + a * b.dt < 1.0);
+    }
+    assert!(floored > 100, "{floored}");
 }
 
 #[test]
@@ -192,6 +232,41 @@ fn check_state_accepts_the_valid_set_and_names_the_bad_component() {
     assert!(msg.contains("state[3]") && msg.contains('6'), "{msg}");
 }
 
+/// Every component is bounded: `x`, `y` and `ψ` by [`Bicycle::LIMIT`], limits included.
+#[test]
+fn check_state_bounds_position_and_heading() {
+    let b = Bicycle::PAPER;
+    let lim = Bicycle::LIMIT;
+    let past = f32::from_bits(lim.to_bits() + 1);
+    for index in 0..3 {
+        let mut x = [1.0, -3.0, 0.5, 2.0];
+        for v in [lim, -lim] {
+            x[index] = v;
+            assert_eq!(b.check_state(&x), Ok(()), "{x:?}");
+        }
+        for value in [past, 3e38] {
+            x[index] = value;
+            assert_eq!(
+                b.check_state(&x),
+                Err(StateError::AboveMax {
+                    index,
+                    value,
+                    max: lim
+                })
+            );
+            x[index] = -value;
+            assert_eq!(
+                b.check_state(&x),
+                Err(StateError::BelowMin {
+                    index,
+                    value: -value,
+                    min: -lim
+                })
+            );
+        }
+    }
+}
+
 #[test]
 fn check_validates_parameters() {
     assert_eq!(Bicycle::PAPER.check(), Ok(()));
@@ -242,10 +317,61 @@ fn check_validates_parameters() {
             },
             ParamError::NegativeStd { field: "a_std" },
         ),
+        // Beyond the supported magnitudes: a control box of ±3e38 has an infinite width.
+        (
+            Bicycle {
+                u_min: [-3e38, -0.3],
+                u_max: [3e38, 0.3],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "a_min" },
+        ),
+        (
+            Bicycle {
+                u_max: [2e6, 0.3],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "a_max" },
+        ),
+        (
+            Bicycle { v_max: 1.5e6, ..p },
+            ParamError::OutOfDomain { field: "v_max" },
+        ),
+        (
+            Bicycle {
+                disturbance_std: [0.05, 1e7],
+                ..p
+            },
+            ParamError::OutOfDomain { field: "delta_std" },
+        ),
+        (
+            Bicycle { l_r: 1e7, ..p },
+            ParamError::OutOfDomain { field: "l_r" },
+        ),
+        (
+            Bicycle { l_f: 1e-7, ..p },
+            ParamError::OutOfDomain { field: "l_f" },
+        ),
+        (
+            Bicycle { dt: 1e-38, ..p },
+            ParamError::OutOfDomain { field: "dt" },
+        ),
     ];
     for (b, e) in cases {
         assert_eq!(b.check(), Err(e), "{b:?}");
     }
+    // The limits themselves are inside.
+    let edge = Bicycle {
+        l_r: Bicycle::MIN_LENGTH,
+        l_f: Bicycle::LIMIT,
+        dt: Bicycle::MIN_LENGTH,
+        v_min: -Bicycle::LIMIT,
+        v_max: Bicycle::LIMIT,
+        u_min: [-Bicycle::LIMIT, -0.3],
+        u_max: [Bicycle::LIMIT, 0.3],
+        disturbance_std: [Bicycle::LIMIT, 0.0],
+    };
+    assert_eq!(edge.check(), Ok(()));
 }
 
 #[test]
@@ -303,5 +429,62 @@ proptest! {
         prop_assert!(a[0] >= b.u_min[0] && a[0] <= b.u_max[0] && a[1] >= b.u_min[1] && a[1] <= b.u_max[1]);
         let da = b.actuate_vjp(&u, &w, &[1.0, 1.0]);
         prop_assert!(da.iter().all(|v| *v == 0.0 || *v == 1.0));
+    }
+}
+
+/// A value in `[lo, hi]`: either end, or uniform in log scale or linearly in between.
+fn within(lo: f32, hi: f32) -> impl Strategy<Value = f32> {
+    prop_oneof![
+        Just(lo),
+        Just(hi),
+        lo..=hi,
+        (0.0f32..1.0).prop_map(move |t| {
+            if lo > 0.0 {
+                lo * (hi / lo).powf(t)
+            } else {
+                lo + (hi - lo) * t
+            }
+        })
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(4000))]
+
+    /// The limits of `Bicycle::check` and `check_state` are where a step and its VJP stay
+    /// finite: any accepted parameters, any accepted state, any control in the box.
+    #[test]
+    fn accepted_parameters_and_states_step_finitely(
+        l_r in within(Bicycle::MIN_LENGTH, Bicycle::LIMIT),
+        l_f in within(Bicycle::MIN_LENGTH, Bicycle::LIMIT),
+        dt in within(Bicycle::MIN_LENGTH, Bicycle::LIMIT),
+        v in proptest::array::uniform2(within(-Bicycle::LIMIT, Bicycle::LIMIT)),
+        a in proptest::array::uniform2(within(-Bicycle::LIMIT, Bicycle::LIMIT)),
+        d in proptest::array::uniform2(-1.57f32..1.57),
+        pos in proptest::array::uniform3(within(-Bicycle::LIMIT, Bicycle::LIMIT)),
+        tv in 0.0f32..=1.0,
+        tu in proptest::array::uniform2(0.0f32..=1.0),
+        g in proptest::array::uniform4(-1e3f32..1e3),
+    ) {
+        let order = |p: [f32; 2]| if p[0] <= p[1] { p } else { [p[1], p[0]] };
+        let (v, a, d) = (order(v), order(a), order(d));
+        let b = Bicycle {
+            l_r,
+            l_f,
+            dt,
+            v_min: v[0],
+            v_max: v[1],
+            u_min: [a[0], d[0]],
+            u_max: [a[1], d[1]],
+            disturbance_std: [0.05, 0.02],
+        };
+        prop_assert_eq!(b.check(), Ok(()));
+        let x = [pos[0], pos[1], pos[2], v[0] + tv * (v[1] - v[0])];
+        prop_assume!(b.check_state(&x).is_ok());
+        let u = [a[0] + tu[0] * (a[1] - a[0]), d[0] + tu[1] * (d[1] - d[0])];
+        let y = b.step(&x, &u);
+        prop_assert!(y.iter().all(|v| v.is_finite()), "step {b:?} {x:?} {u:?} -> {y:?}");
+        let (dx, du) = b.step_vjp(&x, &u, &g);
+        prop_assert!(dx.iter().chain(&du).all(|v| v.is_finite()), "vjp {x:?} {u:?} -> {dx:?} {du:?}");
     }
 }
