@@ -6,7 +6,7 @@
 use super::footprint::{Footprint, Snapshot};
 use super::host::read_blob;
 use super::{LatencyError, Percentiles, Sections, sections};
-use crate::tfw::{lstm_pack, packed};
+use crate::registry::{lstm_pack, packed};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
