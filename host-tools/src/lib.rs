@@ -23,6 +23,7 @@ pub mod latency;
 pub mod registry;
 pub mod report;
 pub mod rollout;
+pub mod shard;
 pub mod simulate;
 pub mod spec;
 pub mod stats;

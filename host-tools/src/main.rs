@@ -10,7 +10,7 @@ use std::io::{self, Write};
 use std::process::ExitCode;
 use tfstl_tools::Outcome;
 use tfstl_tools::cli::{
-    self, convert, demos, export, init, inspect, report, rollout, simulate, spec, train,
+    self, convert, demos, export, init, inspect, merge, report, rollout, simulate, spec, train,
     verify_latency,
 };
 
@@ -43,6 +43,9 @@ enum Command {
     /// Closed-loop evaluation: every strategy on random environments and initial states under
     /// disturbance; success rate, robustness and per-step compute time.
     Simulate(simulate::SimulateArgs),
+    /// The shards of a sharded simulate run (simulate --shard I/N --out DIR) → the table and
+    /// JSON of one unsharded run, after checking they are complete and of one run.
+    Merge(merge::MergeArgs),
     /// The paper's experiments (γ and K ablations, x_cov = 11, 100 trials): DIR/report.md + PNGs.
     Report(report::ReportArgs),
     /// Train a controller (Algorithm 1): writes NAME.tfw, NAME.report.json, NAME.metrics.json.
@@ -65,6 +68,7 @@ fn run(c: Command, out: &mut dyn Write) -> Result<Outcome> {
         Command::Init(a) => init::run(a, out)?,
         Command::VerifyLatency(a) => verify_latency::run(a, out)?,
         Command::Simulate(a) => simulate::run(a, out)?,
+        Command::Merge(a) => merge::run(a, out)?,
         Command::Report(a) => report::run(a, out)?,
         Command::Train(a) => train::run(a, out)?,
         Command::Demos(c) => demos::run(&c, out)?,

@@ -303,3 +303,73 @@ fn bad_configs_and_demos_exit_2_with_one_line() {
         &["nothing to resume"],
     );
 }
+
+/// `--set` gives the blob of a config file with the field edited; `--set-from-index` trains the
+/// sweep's run of the array index under the run's name with its overrides; bad overrides are
+/// one line and exit 2.
+#[test]
+fn overrides_and_sweeps_are_the_edited_config() {
+    let (da, db, dc) = (
+        TmpDir::new("ov-a"),
+        TmpDir::new("ov-b"),
+        TmpDir::new("ov-c"),
+    );
+    let base = tiny(&demos_dir());
+    let edited_text = base.replace("seed = 7", "seed = 8");
+    // The provenance names the config's stem, so the configs compared share it.
+    let plain = config(&da, "m", &base);
+    let edited = config(&db, "m", &edited_text);
+    let out = TmpDir::new("ov-out");
+    let want = train(&edited, &out.0, &[]);
+    assert_ne!(train(&plain, &out.0, &[]), want);
+    let got = train(&plain, &out.0, &["--set", "seed=8"]);
+    assert_eq!(got, want, "--set seed=8 trains the config with seed = 8");
+
+    let sweep = da.join("sweep.toml");
+    std::fs::write(
+        &sweep,
+        "[set]\n\"schedule.rounds\" = 1\n[[run]]\nname = \"first\"\n[[run]]\nname = \"second\"\n[run.set]\n\"seed\" = 8\n",
+    )
+    .unwrap();
+    let want = train(&config(&dc, "second", &edited_text), &out.0, &[]);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_tfstl"))
+        .args(["train", "--config", s(&plain), "-o", s(&out.0), "--quiet"])
+        .args(["--set-from-index", s(&sweep)])
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(std::fs::read(out.join("second.tfw")).unwrap(), want);
+    let written = std::fs::read_to_string(out.join("second.toml")).unwrap();
+    assert!(written.contains("seed = 8"), "{written}");
+    // With overrides and no -o, the config as trained would replace the config file: refused.
+    fails(
+        &["train", "--config", s(&plain), "--set", "seed=8"],
+        &["give -o DIR"],
+    );
+
+    let c = s(&plain);
+    fails(
+        &["train", "--config", c, "--set", "nosuchkey=1"],
+        &["nosuchkey"],
+    );
+    fails(&["train", "--config", c, "--set", "seed=\"x\""], &["seed"]);
+    fails(&["train", "--config", c, "--set", "seed"], &["key=value"]);
+    fails(
+        &["train", "--config", c, "--set", "seed.x=1"],
+        &["not a table"],
+    );
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_tfstl"))
+        .args(["train", "--config", c, "--set-from-index", s(&sweep)])
+        .env("SLURM_ARRAY_TASK_ID", "2")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("outside its 2 runs"), "{err}");
+}

@@ -7,6 +7,7 @@ pub mod demos;
 pub mod export;
 pub mod init;
 pub mod inspect;
+pub mod merge;
 pub mod report;
 pub mod rollout;
 pub mod simulate;

@@ -21,9 +21,10 @@ pub struct ReportArgs {
     /// weights/coverage-h128-cnn.tfw; with --quick or without it, the γ = 1.4, K = 5 ablation model).
     #[arg(long, value_name = "W.tfw")]
     weights: Option<PathBuf>,
-    /// Folder of trained ablation models (NAME.tfw + NAME.toml), read unless --quick.
-    #[arg(long, value_name = "DIR", default_value = ABLATION_DIR)]
-    ablation_dir: PathBuf,
+    /// Folder of trained ablation models (NAME.tfw + NAME.toml, e.g. trained elsewhere from
+    /// scale/ablation-sweep.toml), read unless --quick; a missing model is trained here.
+    #[arg(long, alias = "ablation-dir", value_name = "DIR", default_value = ABLATION_DIR)]
+    models: PathBuf,
     /// Worker threads for training and untimed runs (default: every core).
     #[arg(long, value_name = "N", value_parser = parse_positive)]
     threads: Option<usize>,
@@ -41,7 +42,7 @@ pub fn run(a: ReportArgs, out: &mut dyn Write) -> Result<Outcome> {
         out: a.out,
         quick: a.quick,
         weights: a.weights,
-        ablation_dir: a.ablation_dir,
+        ablation_dir: a.models,
         threads,
         seed: a.seed,
     };

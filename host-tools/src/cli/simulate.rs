@@ -3,6 +3,7 @@
 use super::{parse_finite, parse_positive};
 use crate::Outcome;
 use crate::closed_loop::StrategyKind;
+use crate::shard::ShardId;
 use crate::simulate::{self, DEFAULT_TRIALS, DEFAULT_WEIGHTS, SimOptions};
 use crate::task::Task;
 use anyhow::Result;
@@ -49,6 +50,41 @@ pub struct SimulateArgs {
     /// Worker threads (1 keeps step timings on one otherwise idle core).
     #[arg(long, value_name = "N", value_parser = parse_positive, default_value_t = 1)]
     threads: usize,
+    /// Confidence level of the violation bound (one-sided Clopper–Pearson), in (0, 1).
+    #[arg(long, value_name = "C", value_parser = parse_confidence, default_value_t = simulate::DEFAULT_CONFIDENCE)]
+    confidence: f64,
+    /// Worst trials (lowest ρ) listed per strategy, each with the `tfstl rollout` command
+    /// that replays it.
+    #[arg(long, value_name = "K", value_parser = parse_worst, default_value_t = simulate::DEFAULT_WORST)]
+    worst: usize,
+    /// Run shard I of N (trials I, I + N, I + 2N, … of the same run) and stream its records
+    /// to DIR/shard-I-of-N.jsonl (`--out`); `tfstl merge DIR` gives the whole run. `auto` takes
+    /// I from SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX (`auto/N`), and N from
+    /// SLURM_ARRAY_TASK_COUNT when not given.
+    #[arg(long, value_name = "I/N", requires = "out", conflicts_with = "plots")]
+    shard: Option<String>,
+    /// Folder of the shard files (with --shard).
+    #[arg(long, value_name = "DIR", requires = "shard")]
+    out: Option<PathBuf>,
+}
+
+fn parse_confidence(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(c) if c > 0.0 && c < 1.0 => Ok(c),
+        _ => Err(format!(
+            "expected a level strictly between 0 and 1 (e.g. 0.95), found `{s}`"
+        )),
+    }
+}
+
+fn parse_worst(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(k) if k <= simulate::MAX_WORST => Ok(k),
+        _ => Err(format!(
+            "expected a whole number from 0 to {}, found `{s}`",
+            simulate::MAX_WORST
+        )),
+    }
 }
 
 /// Runs `tfstl simulate`.
@@ -62,6 +98,15 @@ pub fn run(a: SimulateArgs, out: &mut dyn Write) -> Result<Outcome> {
         x_cov: a.x_cov,
         threads: a.threads,
         progress: true,
+        confidence: a.confidence,
+        worst: a.worst,
+        shard: match (&a.shard, a.out) {
+            (Some(s), Some(dir)) => Some((
+                ShardId::parse(s, |k| std::env::var(k).ok()).map_err(anyhow::Error::msg)?,
+                dir,
+            )),
+            _ => None,
+        },
     };
     let sim = simulate::simulate(&opts)?;
     let plots = match &a.plots {

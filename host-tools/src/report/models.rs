@@ -222,6 +222,8 @@ pub fn train_model(
     train(
         &TrainOptions {
             config: path,
+            overrides: Vec::new(),
+            name: None,
             out_dir: Some(dir.to_path_buf()),
             threads: Some(threads.max(1)),
             resume: false,

@@ -18,7 +18,11 @@ pub fn violation_upper_bound(failures: u64, trials: u64, confidence: f64) -> Opt
     }
     // P(X ≤ f | p) = 1 − I_p(f + 1, n − f): the bound is the `confidence` quantile of
     // Beta(f + 1, n − f).
-    let p = puruspe::invbetai(confidence, failures as f64 + 1.0, (trials - failures) as f64);
+    let p = puruspe::invbetai(
+        confidence,
+        failures as f64 + 1.0,
+        (trials - failures) as f64,
+    );
     Some(p.clamp(0.0, 1.0))
 }
 
@@ -35,25 +39,33 @@ pub fn trials_for_bound(bound: f64, confidence: f64) -> Option<u64> {
 mod tests {
     use super::*;
 
-    /// P(X ≤ f) for X ~ Binomial(n, p), summed term by term in f64 (the obviously-correct
-    /// reference).
+    /// P(X ≤ f) for X ~ Binomial(n, p), summed term by term in f64, each term from its
+    /// logarithm (the obviously-correct reference; no term underflows for p near 0 or 1).
     fn binomial_cdf(f: u64, n: u64, p: f64) -> f64 {
-        let mut term = (1.0 - p).powf(n as f64); // P(X = 0)
-        let mut sum = term;
-        for k in 0..f {
-            term *= (n - k) as f64 / (k + 1) as f64 * p / (1.0 - p);
-            sum += term;
-        }
-        sum
+        let ln_choose =
+            |k: u64| -> f64 { (0..k).map(|i| ((n - i) as f64 / (i + 1) as f64).ln()).sum() };
+        (0..=f)
+            .map(|k| (ln_choose(k) + k as f64 * p.ln() + (n - k) as f64 * (-p).ln_1p()).exp())
+            .sum()
     }
 
     #[test]
     fn the_bound_leaves_exactly_one_minus_confidence_below_it() {
-        for &(f, n) in &[(0, 100), (1, 100), (3, 100), (10, 1000), (50, 200), (99, 100)] {
+        for &(f, n) in &[
+            (0, 100),
+            (1, 100),
+            (3, 100),
+            (10, 1000),
+            (50, 200),
+            (99, 100),
+        ] {
             for &c in &[0.9, 0.95, 0.99] {
                 let p = violation_upper_bound(f, n, c).unwrap();
                 let tail = binomial_cdf(f, n, p);
-                assert!((tail - (1.0 - c)).abs() < 1e-9, "f {f} n {n} c {c}: P(X ≤ f | {p}) = {tail}");
+                assert!(
+                    (tail - (1.0 - c)).abs() < 1e-9,
+                    "f {f} n {n} c {c}: P(X ≤ f | {p}) = {tail}"
+                );
                 // Any smaller p leaves more than 1 − c below: p is the largest such bound.
                 assert!(binomial_cdf(f, n, p * (1.0 - 1e-6)) > 1.0 - c);
             }

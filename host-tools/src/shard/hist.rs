@@ -95,7 +95,10 @@ mod tests {
         for p in [0.5, 0.9, 0.99, 0.999] {
             let exact = stats::quantile(&sorted, p).unwrap();
             let approx = h.quantile_ns(p);
-            assert!((approx / exact - 1.0).abs() < 0.045, "p {p}: {approx} against {exact}");
+            assert!(
+                (approx / exact - 1.0).abs() < 0.045,
+                "p {p}: {approx} against {exact}"
+            );
         }
         assert_eq!(h.max_ns, *ns.iter().max().unwrap());
         assert_eq!(h.steps, 10_000);

@@ -64,7 +64,9 @@ impl ShardId {
             let (name, v) = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"]
                 .iter()
                 .find_map(|k| var(k).map(|v| (*k, v)))
-                .ok_or("--shard auto: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set")?;
+                .ok_or(
+                    "--shard auto: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set",
+                )?;
             number(name, &v)?
         } else {
             number("index", i)?
@@ -138,6 +140,9 @@ pub struct RunKey {
     pub confidence: f64,
     /// Worst trials listed per strategy.
     pub worst: usize,
+    /// The start of the `tfstl rollout` command line that replays one of the run's trials
+    /// (`--strategy S --trial I` follow).
+    pub replay: String,
 }
 
 /// A shard file's first line.
@@ -254,8 +259,8 @@ pub struct RunOutcome {
 pub struct WorstCase {
     /// The trial's index.
     pub trial: u64,
-    /// Its robustness.
-    pub rho: f32,
+    /// Its robustness (an `f32`, widened as the trial records write it).
+    pub rho: f64,
     /// The `tfstl rollout` command line that replays it bit for bit.
     pub replay: String,
 }
@@ -371,7 +376,7 @@ impl StrategyTotals {
                 .into_iter()
                 .map(|Ranked(rho, trial)| WorstCase {
                     trial,
-                    rho,
+                    rho: f64::from(rho),
                     replay: replay(trial),
                 })
                 .collect(),
@@ -404,9 +409,15 @@ fn read_line(r: &mut impl BufRead, path: &Path, line: u64) -> Result<Option<Line
     }
     if buf.last() != Some(&b'\n') {
         return Err(if n as u64 > MAX_LINE {
-            format!("{}: line {line} is longer than {MAX_LINE} bytes", path.display())
+            format!(
+                "{}: line {line} is longer than {MAX_LINE} bytes",
+                path.display()
+            )
         } else {
-            format!("{}: line {line} is cut short (no newline): the shard is incomplete", path.display())
+            format!(
+                "{}: line {line} is cut short (no newline): the shard is incomplete",
+                path.display()
+            )
         });
     }
     serde_json::from_slice(&buf)
@@ -431,7 +442,12 @@ impl ShardReader {
         let mut input = BufReader::new(file);
         let header = match read_line(&mut input, &path, 1)? {
             Some(Line::Header(h)) => h,
-            _ => return Err(format!("{}: the first line is not a shard header", path.display())),
+            _ => {
+                return Err(format!(
+                    "{}: the first line is not a shard header",
+                    path.display()
+                ));
+            }
         };
         if header.run.format != FORMAT {
             return Err(format!(
@@ -442,7 +458,12 @@ impl ShardReader {
         }
         let s = header.shard;
         if s.count == 0 || s.count > MAX_SHARDS || s.index >= s.count {
-            return Err(format!("{}: shard {}/{} is not a shard", path.display(), s.index, s.count));
+            return Err(format!(
+                "{}: shard {}/{} is not a shard",
+                path.display(),
+                s.index,
+                s.count
+            ));
         }
         let left = s.len(header.run.trials);
         Ok(ShardReader {
@@ -533,8 +554,7 @@ pub struct Merged {
 
 /// The shard files in `dir`, by index; checks one run, every index once.
 fn shard_files(dir: &Path) -> Result<(RunKey, Vec<PathBuf>), String> {
-    let entries =
-        std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut found: Vec<(ShardId, PathBuf, RunKey)> = Vec::new();
     for e in entries {
         let e = e.map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -555,7 +575,10 @@ fn shard_files(dir: &Path) -> Result<(RunKey, Vec<PathBuf>), String> {
         found.push((r.header.shard, e.path(), r.header.run));
     }
     let Some((first, _, run)) = found.first().cloned() else {
-        return Err(format!("{}: no shard files (shard-I-of-N.jsonl)", dir.display()));
+        return Err(format!(
+            "{}: no shard files (shard-I-of-N.jsonl)",
+            dir.display()
+        ));
     };
     for (s, p, r) in &found {
         if r != &run || s.count != first.count {
@@ -580,7 +603,11 @@ fn shard_files(dir: &Path) -> Result<(RunKey, Vec<PathBuf>), String> {
             have.len(),
             first.count,
             missing.join(", "),
-            if (have.len() as u64) + 10 < first.count { ", …" } else { "" }
+            if (have.len() as u64) + 10 < first.count {
+                ", …"
+            } else {
+                ""
+            }
         ));
     }
     Ok((run, found.into_iter().map(|(_, p, _)| p).collect()))
@@ -598,11 +625,16 @@ pub fn merge(dir: &Path) -> Result<Merged, String> {
                 .get("runs")
                 .and_then(Value::as_array)
                 .filter(|a| a.len() == run.strategies.len())
-                .ok_or_else(|| format!("{}: trial {trial}: not one run per strategy", p.display()))?;
+                .ok_or_else(|| {
+                    format!("{}: trial {trial}: not one run per strategy", p.display())
+                })?;
             for ((t, name), rv) in totals.iter_mut().zip(&run.strategies).zip(runs) {
                 let field = |k: &str| rv.get(k);
                 if field("strategy").and_then(Value::as_str) != Some(name) {
-                    return Err(format!("{}: trial {trial}: strategies out of order", p.display()));
+                    return Err(format!(
+                        "{}: trial {trial}: strategies out of order",
+                        p.display()
+                    ));
                 }
                 let rho = field("rho")
                     .and_then(Value::as_f64)
@@ -670,23 +702,40 @@ mod tests {
     use super::*;
 
     fn env(pairs: &[(&str, &str)]) -> impl Fn(&str) -> Option<String> {
-        let m: Vec<(String, String)> =
-            pairs.iter().map(|(k, v)| ((*k).into(), (*v).into())).collect();
+        let m: Vec<(String, String)> = pairs
+            .iter()
+            .map(|(k, v)| ((*k).into(), (*v).into()))
+            .collect();
         move |k| m.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone())
     }
 
     #[test]
     fn shard_ids_parse_and_partition_the_trials() {
         let none = env(&[]);
-        assert_eq!(ShardId::parse("2/5", &none), Ok(ShardId { index: 2, count: 5 }));
+        assert_eq!(
+            ShardId::parse("2/5", &none),
+            Ok(ShardId { index: 2, count: 5 })
+        );
         for bad in ["5/5", "1/0", "x/2", "3", "-1/4", "1/2/3", ""] {
             assert!(ShardId::parse(bad, &none).is_err(), "{bad}");
         }
-        let slurm = env(&[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "8")]);
-        assert_eq!(ShardId::parse("auto", &slurm), Ok(ShardId { index: 3, count: 8 }));
-        assert_eq!(ShardId::parse("auto/4", &slurm), Ok(ShardId { index: 3, count: 4 }));
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "8"),
+        ]);
+        assert_eq!(
+            ShardId::parse("auto", &slurm),
+            Ok(ShardId { index: 3, count: 8 })
+        );
+        assert_eq!(
+            ShardId::parse("auto/4", &slurm),
+            Ok(ShardId { index: 3, count: 4 })
+        );
         let k8s = env(&[("JOB_COMPLETION_INDEX", "1")]);
-        assert_eq!(ShardId::parse("auto/2", &k8s), Ok(ShardId { index: 1, count: 2 }));
+        assert_eq!(
+            ShardId::parse("auto/2", &k8s),
+            Ok(ShardId { index: 1, count: 2 })
+        );
         assert!(ShardId::parse("auto", &k8s).is_err());
         assert!(ShardId::parse("auto/2", &none).is_err());
         // Every trial in exactly one shard, for N below, at and above the trial count.
@@ -701,7 +750,10 @@ mod tests {
                         seen[i as usize] += 1;
                     }
                 }
-                assert!(seen.iter().all(|&n| n == 1), "trials {trials} count {count}");
+                assert!(
+                    seen.iter().all(|&n| n == 1),
+                    "trials {trials} count {count}"
+                );
             }
         }
     }
@@ -721,8 +773,9 @@ mod tests {
             );
         }
         let v = t.verification("tf", 0.95, |i| format!("replay {i}"));
-        let got: Vec<(u64, f32)> = v.worst.iter().map(|w| (w.trial, w.rho)).collect();
-        assert_eq!(got, [(5, -1.0), (1, -0.2), (3, -0.2)]);
+        let got: Vec<(u64, f64)> = v.worst.iter().map(|w| (w.trial, w.rho)).collect();
+        let w = f64::from(-0.2_f32);
+        assert_eq!(got, [(5, -1.0), (1, w), (3, w)]);
         assert_eq!((v.trials, v.failures), (6, 3));
         assert_eq!(v.worst[0].replay, "replay 5");
         assert_eq!(

@@ -18,6 +18,7 @@
 
 pub mod baseline;
 pub mod lbfgs;
+pub mod merged;
 pub mod plot;
 pub mod stats;
 mod trials;
@@ -25,6 +26,10 @@ mod trials;
 pub use stats::{StrategySummary, Timing, TimingSummary};
 
 use crate::closed_loop::{ALL_STRATEGIES, StrategyKind};
+use crate::shard::{
+    self, Header, RunKey, RunOutcome, ShardId, ShardWriter, StrategyTiming, StrategyTotals,
+    Verification,
+};
 use crate::table::Table;
 use crate::task::{Env, Task};
 use crate::tfw::{TfwFile, WeightsError};
@@ -37,6 +42,14 @@ use tfstl::rng::Rng;
 pub const DEFAULT_WEIGHTS: &str = "weights/coverage-h128-cnn.tfw";
 /// Default number of trials (the paper's 100 random environments).
 pub const DEFAULT_TRIALS: usize = 100;
+/// Default confidence level of the violation bound.
+pub const DEFAULT_CONFIDENCE: f64 = 0.95;
+/// Default number of worst trials listed per strategy.
+pub const DEFAULT_WORST: usize = 3;
+/// Most worst trials listed per strategy.
+pub const MAX_WORST: usize = 1000;
+/// Trials run between two writes of a shard's records (what a shard holds in memory).
+pub const SHARD_CHUNK: usize = 64;
 
 /// Why a simulation could not run: one line.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -197,6 +210,12 @@ pub struct SimOptions {
     pub threads: usize,
     /// Progress bar.
     pub progress: bool,
+    /// Confidence level of the violation bound, in (0, 1).
+    pub confidence: f64,
+    /// Worst trials listed per strategy.
+    pub worst: usize,
+    /// Run one shard and stream its records into a folder instead of keeping them.
+    pub shard: Option<(ShardId, PathBuf)>,
 }
 
 impl Default for SimOptions {
@@ -210,8 +229,22 @@ impl Default for SimOptions {
             x_cov: None,
             threads: 1,
             progress: true,
+            confidence: DEFAULT_CONFIDENCE,
+            worst: DEFAULT_WORST,
+            shard: None,
         }
     }
+}
+
+/// A shard's place in its run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShardRun {
+    /// The shard.
+    pub id: ShardId,
+    /// The file its records went to.
+    pub path: PathBuf,
+    /// Trials in the whole run.
+    pub run_trials: usize,
 }
 
 /// A finished simulation.
@@ -233,10 +266,16 @@ pub struct Simulation {
     pub threads: usize,
     /// Strategies, in order.
     pub strategies: Vec<StrategyKind>,
-    /// Trials and runs.
+    /// Trials and runs (empty for a shard: its records went to its file).
     pub results: Vec<TrialResult>,
+    /// Trials run (those of the shard, for a shard).
+    pub trials: usize,
     /// Per-strategy statistics.
     pub summary: Vec<StrategySummary>,
+    /// Per-strategy violation bound and worst trials.
+    pub verification: Vec<Verification>,
+    /// The shard run, if any.
+    pub shard: Option<ShardRun>,
     /// Wall-clock seconds of the whole run.
     pub seconds: f64,
 }
@@ -303,6 +342,18 @@ pub fn simulate(o: &SimOptions) -> Result<Simulation, SimError> {
     }
     let file = TfwFile::read(&path)?;
     check_task(&file, &task)?;
+    if !(o.confidence > 0.0 && o.confidence < 1.0) {
+        return Err(SimError(format!(
+            "--confidence must lie strictly between 0 and 1, not {}",
+            o.confidence
+        )));
+    }
+    if o.worst > MAX_WORST {
+        return Err(SimError(format!(
+            "--worst lists at most {MAX_WORST} trials per strategy, not {}",
+            o.worst
+        )));
+    }
     let env = o.x_cov.map(|x| x_cov_env(&task, x)).transpose()?;
     let spec = TrialSpec {
         trials: o.trials,
@@ -310,21 +361,10 @@ pub fn simulate(o: &SimOptions) -> Result<Simulation, SimError> {
         env,
         disturbance: true,
     };
-    let started = std::time::Instant::now();
-    let trials = sample_trials(&task, &spec, file.config.horizon as usize);
-    let results = run_trials(
-        &file,
-        &task,
-        &trials,
-        &RunOptions {
-            strategies: o.strategies.clone(),
-            threads: o.threads,
-            progress: o.progress,
-        },
-    )?;
-    let summary = stats::summarise(&o.strategies, &results);
-    Ok(Simulation {
+    let key = RunKey {
+        format: shard::FORMAT.into(),
         weights: o.weights.display().to_string(),
+        blob_crc: format!("{:08x}", crate::tfw::crc32(&file.bytes)),
         model: format!(
             "NH {}, encoder {}",
             file.shape.nh,
@@ -333,13 +373,258 @@ pub fn simulate(o: &SimOptions) -> Result<Simulation, SimError> {
         provenance: format!("{} (seed {})", file.provenance.source, file.provenance.seed),
         task: task.name().to_owned(),
         seed: o.seed,
-        env: spec.env.map(|e| e.params().to_vec()),
+        env: spec.env.as_ref().map(|e| e.params().to_vec()),
+        trials: o.trials as u64,
+        strategies: o.strategies.iter().map(StrategyKind::name).collect(),
+        confidence: o.confidence,
+        worst: o.worst,
+        replay: replay_prefix(
+            &o.weights.display().to_string(),
+            &o.task,
+            o.seed,
+            &task,
+            spec.env.as_ref(),
+        ),
+    };
+    let started = std::time::Instant::now();
+    let run_opts = RunOptions {
+        strategies: o.strategies.clone(),
+        threads: o.threads,
+        progress: o.progress,
+    };
+    let horizon = file.config.horizon as usize;
+    let (results, trials_run, summary, verification, shard_out) = match &o.shard {
+        None => {
+            let trials = sample_trials(&task, &spec, horizon);
+            let results = run_trials(&file, &task, &trials, &run_opts)?;
+            let summary = stats::summarise(&o.strategies, &results);
+            let mut totals = vec![StrategyTotals::default(); o.strategies.len()];
+            for r in &results {
+                add_outcomes(&mut totals, r, o.worst);
+            }
+            let verification = verify(&key, &totals);
+            let n = results.len();
+            (results, n, summary, verification, None)
+        }
+        Some((id, dir)) => {
+            let header = Header {
+                run: key.clone(),
+                shard: *id,
+            };
+            let mut writer = ShardWriter::create(dir, &header).map_err(SimError)?;
+            let mut totals = vec![StrategyTotals::default(); o.strategies.len()];
+            let indices: Vec<u64> = id.indices(o.trials as u64).collect();
+            let bar = trials::progress_bar(o.progress, (indices.len() * o.strategies.len()) as u64);
+            for chunk in indices.chunks(SHARD_CHUNK * o.threads.max(1)) {
+                let trials: Vec<Trial> = chunk
+                    .iter()
+                    .map(|&i| sample_trial(&task, &spec, horizon, i as usize))
+                    .collect();
+                let results = trials::run_with_bar(&file, &task, &trials, &run_opts, &bar)?;
+                for r in &results {
+                    add_outcomes(&mut totals, r, o.worst);
+                    for (t, run) in totals.iter_mut().zip(&r.runs) {
+                        t.timing.wall.add(&run.step_ns);
+                        t.timing.cpu.add(&run.step_cpu_ns);
+                    }
+                    writer.trial(trial_json(r)).map_err(SimError)?;
+                }
+            }
+            bar.finish_and_clear();
+            let seconds = started.elapsed().as_secs_f64();
+            let timing: Vec<StrategyTiming> = totals.iter().map(|t| t.timing.clone()).collect();
+            let path = writer.finish(seconds, timing).map_err(SimError)?;
+            let summary = summaries(&key, &totals);
+            let verification = verify(&key, &totals);
+            (
+                Vec::new(),
+                indices.len(),
+                summary,
+                verification,
+                Some(ShardRun {
+                    id: *id,
+                    path,
+                    run_trials: o.trials,
+                }),
+            )
+        }
+    };
+    Ok(Simulation {
+        weights: key.weights,
+        model: key.model,
+        provenance: key.provenance,
+        task: key.task,
+        seed: o.seed,
+        env: key.env,
         threads: o.threads,
         strategies: o.strategies.clone(),
         results,
+        trials: trials_run,
         summary,
+        verification,
+        shard: shard_out,
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// Counts each strategy's run of `r` into `totals`.
+fn add_outcomes(totals: &mut [StrategyTotals], r: &TrialResult, worst: usize) {
+    for (t, run) in totals.iter_mut().zip(&r.runs) {
+        t.add(
+            RunOutcome {
+                trial: r.trial.index as u64,
+                rho: run.rho,
+                adapted_steps: run.adapted_steps as u64,
+                steps: run.step_ns.len() as u64,
+            },
+            worst,
+        );
+    }
+}
+
+/// Each strategy's summary from its totals, step times read from its histograms.
+pub fn summaries(key: &RunKey, totals: &[StrategyTotals]) -> Vec<StrategySummary> {
+    key.strategies
+        .iter()
+        .zip(totals)
+        .map(|(name, t)| {
+            let timing = Timing {
+                wall: shard::timing_from_histogram(&t.timing.wall),
+                cpu: shard::timing_from_histogram(&t.timing.cpu),
+            };
+            t.summary(name, timing)
+        })
+        .collect()
+}
+
+/// Each strategy's verification from its totals.
+pub fn verify(key: &RunKey, totals: &[StrategyTotals]) -> Vec<Verification> {
+    key.strategies
+        .iter()
+        .zip(totals)
+        .map(|(name, t)| {
+            t.verification(name, key.confidence, |trial| {
+                format!("{} --strategy {name} --trial {trial}", key.replay)
+            })
+        })
+        .collect()
+}
+
+/// `s` as one shell word.
+fn shell_word(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_./=,:+-".contains(c))
+    {
+        s.to_owned()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// The start of the `tfstl rollout` command that replays a trial of this run.
+fn replay_prefix(
+    weights: &str,
+    task_arg: &str,
+    seed: u64,
+    task: &Task,
+    env: Option<&Env>,
+) -> String {
+    let mut s = format!(
+        "tfstl rollout --weights {} --task {} --trial-seed {seed}",
+        shell_word(weights),
+        shell_word(task_arg)
+    );
+    if let Some(e) = env {
+        for (name, v) in task.env_names().iter().zip(e.params()) {
+            s += &format!(" --env {}", shell_word(&format!("{name}={v}")));
+        }
+    }
+    s
+}
+
+/// One trial's record, as `simulate --json` lists it under `results` and a shard file holds
+/// it.
+pub fn trial_json(r: &TrialResult) -> serde_json::Value {
+    use serde_json::json;
+    json!({
+        "index": r.trial.index,
+        "env": r.trial.env.params(),
+        "x0": r.trial.x0,
+        "seed": r.trial.seed,
+        "runs": r.runs.iter().map(|run| json!({
+            "strategy": run.strategy.name(),
+            "rho": run.rho,
+            "success": run.rho > 0.0,
+            "adapted_steps": run.adapted_steps,
+            "hash": format!("{:016x}", run.hash),
+            "timing": stats::Timing {
+                wall: stats::timing(&run.step_ns),
+                cpu: stats::timing(&run.step_cpu_ns),
+            },
+        })).collect::<Vec<_>>(),
+    })
+}
+
+/// The header line of `simulate`'s and `merge`'s text.
+#[allow(clippy::too_many_arguments)]
+pub fn header_text(
+    weights: &str,
+    task: &str,
+    model: &str,
+    provenance: &str,
+    trials: usize,
+    env: Option<&[f32]>,
+    seed: u64,
+    threads: &str,
+) -> String {
+    let env = match env {
+        Some(e) => format!(
+            "fixed environment {}",
+            e.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        None => "random environments".into(),
+    };
+    format!(
+        "{weights} on task `{task}`: {model} ({provenance})\n{trials} trials, {env}, initial states and plant disturbance from seed {seed}; step times on {threads}\n"
+    )
+}
+
+/// The verification block of `simulate`'s and `merge`'s text: each strategy's failures and
+/// violation bound, then its worst trials with the command that replays each.
+pub fn verification_text(v: &[Verification]) -> String {
+    let mut t = Table::new(["strategy", "failures", "violation bound", "worst ρ (trial)"]);
+    for s in v {
+        t.push([
+            s.strategy.clone(),
+            format!("{}/{}", s.failures, s.trials),
+            format!(
+                "≤ {:.3} % ({:.0} % confidence)",
+                100.0 * s.violation_upper_bound,
+                100.0 * s.confidence
+            ),
+            s.worst
+                .iter()
+                .map(|w| format!("{:.3} ({})", w.rho, w.trial))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ]);
+    }
+    let mut out = format!(
+        "violation probability, one-sided Clopper–Pearson upper bound:\n{}",
+        t.to_text()
+    );
+    if let Some(w) = v
+        .iter()
+        .flat_map(|s| s.worst.first())
+        .min_by(|a, b| a.rho.total_cmp(&b.rho))
+    {
+        out += &format!("replay the worst trial: {}\n", w.replay);
+    }
+    out
 }
 
 impl Simulation {
@@ -348,28 +633,34 @@ impl Simulation {
         stats::table(&self.summary)
     }
 
-    /// The text `tfstl simulate` prints: a header line, the table, the run time.
+    /// The text `tfstl simulate` prints: a header line, the table, the verification, the run
+    /// time.
     pub fn text(&self) -> String {
-        let env = match &self.env {
-            Some(e) => format!(
-                "fixed environment {}",
-                e.iter()
-                    .map(|v| v.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-            None => "random environments".into(),
-        };
-        format!(
-            "{} on task `{}`: {} ({})\n{} trials, {env}, initial states and plant disturbance from seed {}; step times on {} thread(s)\n\n{}\n{:.1} s\n",
-            self.weights,
-            self.task,
-            self.model,
-            self.provenance,
-            self.results.len(),
+        let mut out = header_text(
+            &self.weights,
+            &self.task,
+            &self.model,
+            &self.provenance,
+            self.trials,
+            self.env.as_deref(),
             self.seed,
-            self.threads,
+            &format!("{} thread(s)", self.threads),
+        );
+        if let Some(sh) = &self.shard {
+            out += &format!(
+                "shard {}/{}: trials {}, {}, … of the run's {}; records in {}\n",
+                sh.id.index,
+                sh.id.count,
+                sh.id.index,
+                sh.id.index + sh.id.count,
+                sh.run_trials,
+                sh.path.display()
+            );
+        }
+        format!(
+            "{out}\n{}\n{}\n{:.1} s\n",
             self.table().to_text(),
+            verification_text(&self.verification),
             self.seconds
         )
     }
@@ -378,29 +669,7 @@ impl Simulation {
     /// runs with one seed give equal JSON once those are removed.
     pub fn to_json(&self) -> serde_json::Value {
         use serde_json::json;
-        let trials: Vec<serde_json::Value> = self
-            .results
-            .iter()
-            .map(|r| {
-                json!({
-                    "index": r.trial.index,
-                    "env": r.trial.env.params(),
-                    "x0": r.trial.x0,
-                    "seed": r.trial.seed,
-                    "runs": r.runs.iter().map(|run| json!({
-                        "strategy": run.strategy.name(),
-                        "rho": run.rho,
-                        "success": run.rho > 0.0,
-                        "adapted_steps": run.adapted_steps,
-                        "hash": format!("{:016x}", run.hash),
-                        "timing": stats::Timing {
-                            wall: stats::timing(&run.step_ns),
-                            cpu: stats::timing(&run.step_cpu_ns),
-                        },
-                    })).collect::<Vec<_>>(),
-                })
-            })
-            .collect();
+        let trials: Vec<serde_json::Value> = self.results.iter().map(trial_json).collect();
         json!({
             "weights": self.weights,
             "model": self.model,
@@ -408,9 +677,10 @@ impl Simulation {
             "task": self.task,
             "seed": self.seed,
             "env": self.env,
-            "trials": self.results.len(),
+            "trials": self.trials,
             "threads": self.threads,
             "summary": self.summary,
+            "verification": self.verification,
             "results": trials,
             "seconds": self.seconds,
         })

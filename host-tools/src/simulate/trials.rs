@@ -29,18 +29,17 @@ pub(super) fn run(
     trials: &[Trial],
     opts: &RunOptions,
 ) -> Result<Vec<TrialResult>, SimError> {
-    if opts.strategies.is_empty() {
-        return Err(SimError("no strategies to run".into()));
-    }
-    check_samples(file.config.adapt.samples).map_err(SimError)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.threads.max(1))
-        .stack_size(WORKER_STACK)
-        .build()
-        .map_err(|e| SimError(format!("cannot start worker threads: {e}")))?;
     let total = (trials.len() * opts.strategies.len()) as u64;
-    let bar = if opts.progress {
-        ProgressBar::new(total)
+    let bar = progress_bar(opts.progress, total);
+    let out = run_with_bar(file, task, trials, opts, &bar);
+    bar.finish_and_clear();
+    out
+}
+
+/// A progress bar over `episodes` episodes with an ETA, hidden unless `show`.
+pub(super) fn progress_bar(show: bool, episodes: u64) -> ProgressBar {
+    let bar = if show {
+        ProgressBar::new(episodes)
     } else {
         ProgressBar::hidden()
     };
@@ -51,17 +50,35 @@ pub(super) fn run(
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
+    bar
+}
+
+/// [`run`] advancing `bar` (one tick per episode) instead of a bar of its own.
+pub(super) fn run_with_bar(
+    file: &TfwFile,
+    task: &Task,
+    trials: &[Trial],
+    opts: &RunOptions,
+    bar: &ProgressBar,
+) -> Result<Vec<TrialResult>, SimError> {
+    if opts.strategies.is_empty() {
+        return Err(SimError("no strategies to run".into()));
+    }
+    check_samples(file.config.adapt.samples).map_err(SimError)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .stack_size(WORKER_STACK)
+        .build()
+        .map_err(|e| SimError(format!("cannot start worker threads: {e}")))?;
     let ctx = Ctx {
         task,
         encoder: file.shape.encoder,
         trials,
         strategies: &opts.strategies,
         pool: &pool,
-        bar: &bar,
+        bar,
     };
-    let out = with_model(file, Trials(&ctx))?.map_err(SimError);
-    bar.finish_and_clear();
-    out
+    with_model(file, Trials(&ctx))?.map_err(SimError)
 }
 
 type Out = Result<Vec<TrialResult>, String>;

@@ -410,6 +410,51 @@ impl TrainConfig {
         TrainConfig::from_toml(&src, &source)
     }
 
+    /// Reads the config file at `path` with `overrides` applied to its fields (in order), then
+    /// checks it as [`TrainConfig::from_toml`] does.
+    pub fn from_path_with(
+        path: &Path,
+        overrides: &[super::overrides::Override],
+    ) -> Result<TrainConfig, TrainError> {
+        if overrides.is_empty() {
+            return TrainConfig::from_path(path);
+        }
+        let source = path.display().to_string();
+        let src = std::fs::read_to_string(path)
+            .map_err(|e| TrainError::config(&source, None, format!("cannot read: {e}")))?;
+        // A file that does not parse is reported as without overrides (with its line).
+        let Ok(mut table) = toml::from_str::<toml::Table>(&src) else {
+            return TrainConfig::from_toml(&src, &source);
+        };
+        super::overrides::apply(&mut table, overrides)
+            .map_err(|e| TrainError::config(&source, None, e))?;
+        let keys = overrides
+            .iter()
+            .map(|o| o.key.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        let cfg: TrainConfig =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    TrainError::config(
+                        &source,
+                        None,
+                        format!(
+                            "with --set {keys}: {}",
+                            e.message()
+                                .lines()
+                                .map(str::trim)
+                                .filter(|l| !l.is_empty())
+                                .collect::<Vec<_>>()
+                                .join(" ")
+                        ),
+                    )
+                })?;
+        cfg.check(&source)?;
+        Ok(cfg)
+    }
+
     /// The config as TOML (parses back to an equal config).
     pub fn to_toml(&self) -> String {
         // Plain data with string keys: serialising cannot fail.

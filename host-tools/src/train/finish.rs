@@ -128,6 +128,10 @@ pub fn outputs<E: Encoder<NE>, const NH: usize, const NE: usize>(
     tfstl::weights::decode::<E::View<'_>, NH, NE, TASK_CAP, TASK_NS, TASK_NT>(aligned.bytes())?;
     let blob_path = file("tfw");
     write_file(&blob_path, &blob)?;
+    if s.write_config {
+        // The config as trained (overrides applied), beside the blob.
+        write_file(&file("toml"), cfg.to_toml().as_bytes())?;
+    }
     report.blob = Some((blob_path.display().to_string(), blob.len()));
     say(
         out,

@@ -20,6 +20,7 @@ pub mod data;
 pub mod eval;
 pub mod finish;
 pub mod objective;
+pub mod overrides;
 pub mod plot;
 pub mod report;
 pub mod run;

@@ -190,7 +190,10 @@ pub fn sweep_entry(path: &Path, index: u64) -> Result<SweepEntry, String> {
             )
         })?;
     let mut overrides = table_overrides(&sweep.set, &format!("{shown}: [set]"))?;
-    overrides.extend(table_overrides(&run.set, &format!("{shown}: run `{}`", run.name))?);
+    overrides.extend(table_overrides(
+        &run.set,
+        &format!("{shown}: run `{}`", run.name),
+    )?);
     Ok(SweepEntry {
         name: run.name.clone(),
         overrides,
@@ -204,9 +207,12 @@ pub fn array_index(var: impl Fn(&str) -> Option<String>) -> Result<u64, String> 
         .iter()
         .find_map(|k| var(k).map(|v| (*k, v)))
         .ok_or("--set-from-index: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set")?;
-    v.trim()
-        .parse()
-        .map_err(|_| format!("--set-from-index: {name} `{}` is not a whole number", v.escape_debug()))
+    v.trim().parse().map_err(|_| {
+        format!(
+            "--set-from-index: {name} `{}` is not a whole number",
+            v.escape_debug()
+        )
+    })
 }
 
 #[cfg(test)]
@@ -218,7 +224,10 @@ mod tests {
         let o = Override::parse("loss.gamma.end=0.35").unwrap();
         assert_eq!(o.key, "loss.gamma.end");
         assert_eq!(o.value, toml::Value::Float(0.35));
-        assert_eq!(Override::parse("schedule.rounds=5").unwrap().value, toml::Value::Integer(5));
+        assert_eq!(
+            Override::parse("schedule.rounds=5").unwrap().value,
+            toml::Value::Integer(5)
+        );
         assert_eq!(
             Override::parse("eval.strategy=tf").unwrap().value,
             toml::Value::String("tf".into())
@@ -257,7 +266,11 @@ mod tests {
         let keys: Vec<&str> = e.overrides.iter().map(|o| o.key.as_str()).collect();
         assert_eq!(keys, ["eval.episodes", "seed"]);
         assert_eq!(sweep_entry(&p, 1).unwrap().overrides.len(), 1);
-        assert!(sweep_entry(&p, 2).unwrap_err().contains("outside its 2 runs"));
+        assert!(
+            sweep_entry(&p, 2)
+                .unwrap_err()
+                .contains("outside its 2 runs")
+        );
         std::fs::write(&p, "[[run]]\nname = \"a\"\n[[run]]\nname = \"a\"\n").unwrap();
         assert!(sweep_entry(&p, 0).unwrap_err().contains("used twice"));
         std::fs::write(&p, "[[run]]\nname = \"../x\"\n").unwrap();

@@ -3,6 +3,7 @@
 
 use super::TrainError;
 use super::config::{AdaptSection, TrainConfig};
+use super::overrides::Override;
 use crate::caps::{TASK_CAP, TASK_NS, TASK_NT, TRAIN_HORIZON};
 use crate::demos::{self, DemoSet, GenerateOptions, Standardisation};
 use crate::task::Task;
@@ -14,10 +15,14 @@ use tfstl::policy::Standardise;
 use tfstl::stl::Mode;
 
 /// Command-line options of `tfstl train`.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct TrainOptions {
     /// The config file.
     pub config: PathBuf,
+    /// Overrides of config fields, applied in order on top of the file.
+    pub overrides: Vec<Override>,
+    /// The run's name in every output file (default: the config file's stem).
+    pub name: Option<String>,
     /// Output folder (default: the config file's folder).
     pub out_dir: Option<PathBuf>,
     /// Worker threads (default: every core).
@@ -47,6 +52,8 @@ pub struct Setup {
     pub model_config: ModelConfig<TASK_CAP, TASK_NS, TASK_NT>,
     /// Output folder.
     pub out_dir: PathBuf,
+    /// Write the config as trained, `NAME.toml`, beside the blob (when overrides changed it).
+    pub write_config: bool,
 }
 
 fn relative(base: &Path, p: &Path) -> PathBuf {
@@ -59,13 +66,14 @@ fn relative(base: &Path, p: &Path) -> PathBuf {
 
 /// Reads the config, task and demonstrations.
 pub fn setup(opts: &TrainOptions) -> Result<Setup, TrainError> {
-    let cfg = TrainConfig::from_path(&opts.config)?;
+    let cfg = TrainConfig::from_path_with(&opts.config, &opts.overrides)?;
     let base = opts.config.parent().unwrap_or(Path::new("")).to_path_buf();
-    let name = opts
-        .config
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "model".into());
+    let name = opts.name.clone().unwrap_or_else(|| {
+        opts.config
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "model".into())
+    });
     let task_arg = if cfg.task.ends_with(".toml") || cfg.task.contains('/') {
         relative(&base, Path::new(&cfg.task)).display().to_string()
     } else {
@@ -105,6 +113,24 @@ pub fn setup(opts: &TrainOptions) -> Result<Setup, TrainError> {
     };
     let model_config = model_config(&task, &demos.stats, &cfg.adapt)?;
     let out_dir = opts.out_dir.clone().unwrap_or(base);
+    let write_config = !opts.overrides.is_empty() || opts.name.is_some();
+    if write_config {
+        let target = out_dir.join(format!("{name}.toml"));
+        let same = match (target.canonicalize(), opts.config.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        if same {
+            return Err(TrainError::config(
+                &opts.config.display().to_string(),
+                None,
+                format!(
+                    "with overrides the config as trained is written to {}, which is this config file: give -o DIR",
+                    target.display()
+                ),
+            ));
+        }
+    }
     Ok(Setup {
         name,
         cfg,
@@ -112,6 +138,7 @@ pub fn setup(opts: &TrainOptions) -> Result<Setup, TrainError> {
         demos,
         model_config,
         out_dir,
+        write_config,
     })
 }
 
