@@ -48,23 +48,17 @@ impl MergedRun {
     }
 
     /// The JSON `simulate --json` prints for the whole run, the trial records streamed from
-    /// the shards in index order. Keys as `simulate`'s, plus `shards`; `threads` is null.
+    /// the shards in index order. Keys as `simulate`'s, in the same (sorted) order, plus
+    /// `shards`; `threads` is null and `seconds` the shards' sum.
     pub fn write_json(&self, out: &mut dyn Write) -> Result<(), String> {
         let r = &self.merged.run;
         let io = |e: std::io::Error| e.to_string();
         write!(
             out,
-            "{{\"weights\":{},\"model\":{},\"provenance\":{},\"task\":{},\"seed\":{},\"env\":{},\"trials\":{},\"threads\":null,\"shards\":{},\"summary\":{},\"verification\":{},\"results\":[",
-            js(&r.weights),
+            "{{\"env\":{},\"model\":{},\"provenance\":{},\"results\":[",
+            js(&r.env),
             js(&r.model),
             js(&r.provenance),
-            js(&r.task),
-            r.seed,
-            js(&r.env),
-            r.trials,
-            self.merged.shards,
-            js(&self.summary),
-            js(&self.verification),
         )
         .map_err(io)?;
         let mut first = true;
@@ -73,7 +67,19 @@ impl MergedRun {
             first = false;
             write!(out, "{sep}{v}").map_err(io)
         })?;
-        writeln!(out, "\n],\"seconds\":{}}}", self.merged.shard_seconds).map_err(io)
+        writeln!(
+            out,
+            "\n],\"seconds\":{},\"seed\":{},\"shards\":{},\"summary\":{},\"task\":{},\"threads\":null,\"trials\":{},\"verification\":{},\"weights\":{}}}",
+            self.merged.shard_seconds,
+            r.seed,
+            self.merged.shards,
+            js(&self.summary),
+            js(&r.task),
+            r.trials,
+            js(&self.verification),
+            js(&r.weights),
+        )
+        .map_err(io)
     }
 }
 
