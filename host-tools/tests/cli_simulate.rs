@@ -145,7 +145,19 @@ fn table_and_plots() {
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let text = stdout(&o);
-    let rows: Vec<&str> = text
+    // The table's rows (the verification block below it has a row per strategy too).
+    let (table, verification) = text
+        .split_once("violation probability")
+        .expect("a verification block");
+    assert_eq!(
+        verification
+            .lines()
+            .filter(|l| l.starts_with("tf "))
+            .count(),
+        1,
+        "{text}"
+    );
+    let rows: Vec<&str> = table
         .lines()
         .filter(|l| {
             ["tf ", "tfstar1 ", "baseline "]
