@@ -1,11 +1,10 @@
 //! Instruction counts of the kernels under one controller step (NH = 128 blob): where the
-//! time of an adapting step goes on the M4F. Prints `kernel NAME instr=N` lines.
+//! time of an adapting step goes. Prints `kernel NAME instr=N` (or `cycles=N`) lines.
 #![no_std]
 #![no_main]
 
 use core::hint::black_box;
 use cortex_m_rt::entry;
-use cortex_m_semihosting::hprintln;
 use static_cell::ConstStaticCell;
 use tfstl::dynamics::Dynamics;
 use tfstl::encoder::MlpEncoder;
@@ -15,8 +14,12 @@ use tfstl::rollout::{GateTape, Grads, Rollout, Start, Tape};
 use tfstl_episodes::fixed::h128::{CKPT, GATE_STEPS, NE, NH, SEG};
 use tfstl_episodes::fixed::{CAP, N, NP, NS, NT, T};
 use tfstl_firmware::blobs;
-use tfstl_firmware::board::Clock;
+use tfstl_firmware::board::{Active, Board};
+use tfstl_firmware::outln;
 
+/// A tape of every state (the comparison rows; with the closed-loop firmware's tape beside it,
+/// more than an STM32F4's 128 KiB SRAM, so the `stm32f4` build leaves them out).
+#[cfg(not(feature = "stm32f4"))]
 static TAPE: ConstStaticCell<Tape<4, 2, NH, T, N>> = ConstStaticCell::new(Tape::new());
 static GX: ConstStaticCell<[[f32; 4]; N]> = ConstStaticCell::new([[0.0; 4]; N]);
 /// The closed-loop firmware's tape: checkpoints, and the gates of the last steps.
@@ -30,14 +33,15 @@ fn seed_adjoints(gx: &mut [[f32; 4]; N]) {
     }
 }
 
-/// Instructions of `f`, run `reps` times, per run.
-fn count(clock: &Clock, name: &str, reps: u32, mut f: impl FnMut()) {
-    let t0 = clock.ticks();
+/// What one run of `f` takes (cycles or instructions, as the board counts), over `reps` runs.
+fn count(board: &Active, name: &str, reps: u32, mut f: impl FnMut()) {
+    let t0 = board.now();
     for _ in 0..reps {
         f();
     }
-    let n = Clock::instructions(t0, clock.ticks()) / u64::from(reps);
-    hprintln!("kernel {} instr={}", name, n);
+    let mut c = board.count(t0, board.now());
+    c.n /= u64::from(reps);
+    outln!("kernel {} {}", name, c);
 }
 
 #[entry]
@@ -45,7 +49,7 @@ fn main() -> ! {
     let Some(p) = cortex_m::Peripherals::take() else {
         tfstl_firmware::board::exit(false)
     };
-    let clock = Clock::start(p.SYST);
+    let clock = Active::start(p);
     let Ok(d) =
         tfstl::weights::decode::<MlpEncoder<'static, NP, NE>, NH, NE, CAP, NS, NT>(&blobs::H128.0)
     else {
@@ -120,30 +124,33 @@ fn main() -> ! {
         policy: &m.policy,
         dynamics: &b,
     };
-    let tape = TAPE.take();
     let gx = GX.take();
     let w = [[0.01f32, 0.001]; T];
     let st = s;
-    count(&clock, "rollout_forward_55", 1, || {
-        let none = None::<&mut GateTape<NH, 0>>;
-        let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, none);
-    });
-    seed_adjoints(gx);
     let mut hg = tfstl::nn::DenseParams::<NH, 2>::zeros();
-    count(&clock, "rollout_backward_55", 1, || {
-        let _ = ro.backward(
-            head,
-            tape,
-            None::<&mut GateTape<NH, 0>>,
-            None,
-            &mut gx[..],
-            None,
-            Grads {
-                head: Some(&mut hg),
-                lstm: None,
-            },
-        );
-    });
+    #[cfg(not(feature = "stm32f4"))]
+    {
+        let tape = TAPE.take();
+        count(&clock, "rollout_forward_55", 1, || {
+            let none = None::<&mut GateTape<NH, 0>>;
+            let _ = ro.forward(head, Start::Cached { x, state: &st }, &w, None, tape, none);
+        });
+        seed_adjoints(gx);
+        count(&clock, "rollout_backward_55", 1, || {
+            let _ = ro.backward(
+                head,
+                tape,
+                None::<&mut GateTape<NH, 0>>,
+                None,
+                &mut gx[..],
+                None,
+                Grads {
+                    head: Some(&mut hg),
+                    lstm: None,
+                },
+            );
+        });
+    }
     // The same rollout and backward pass through the closed-loop firmware's tape, then with
     // its transposed copy of `w_hh` attached too.
     let Ok(lstm_t) = lstm.with_recurrent_transpose_bytes(&blobs::H128_WHH_T.0) else {
