@@ -8,23 +8,20 @@
 //! cargo run --release -p tfstl-tools --example rescue -- classify --weights weights/coverage-h32.tfw --seed 1 --simulated h32.json --adapt paper3,ls3 --out classes.json
 //! ```
 
-#[path = "../src/rescue/mod.rs"]
-#[allow(dead_code)]
-mod rescue;
-
-pub(crate) use tfstl_tools::{demos, simulate, table, task, tfw};
-
 use clap::{Parser, Subcommand};
-use rescue::episode::{Adaptation, EpisodeRun};
-use rescue::variant::LineSearch;
 use serde_json::json;
-use simulate::{Trial, TrialSpec, sample_trials};
 use std::path::{Path, PathBuf};
-use task::Task;
+use tfstl_tools::rescue;
+use tfstl_tools::rescue::episode::{Adaptation, EpisodeRun};
+use tfstl_tools::rescue::variant::LineSearch;
+use tfstl_tools::simulate;
+use tfstl_tools::simulate::{Trial, TrialSpec, sample_trials};
+use tfstl_tools::task::Task;
+
 use tfstl::adapt::AdaptConfig;
 use tfstl::optim::{Adam, Optimizer};
 use tfstl::stl::Mode;
-use tfw::TfwFile;
+use tfstl_tools::tfw::TfwFile;
 
 #[derive(Parser)]
 struct Cli {

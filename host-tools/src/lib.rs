@@ -22,6 +22,7 @@ pub mod inspect;
 pub mod latency;
 pub mod registry;
 pub mod report;
+pub mod rescue;
 pub mod rollout;
 pub mod shard;
 pub mod simulate;

@@ -2,20 +2,18 @@
 //! variant rescuing a feasible episode the paper's TF*-3 loses, and the variant never lowering
 //! the estimate it adapts on.
 
-#[path = "../src/rescue/mod.rs"]
-#[allow(dead_code)]
-mod rescue;
-
-pub(crate) use tfstl_tools::{demos, simulate, table, task, tfw};
-
-use rescue::episode::{Adaptation, run};
-use rescue::variant::{LineSearch, SCALES};
-use simulate::{RunOptions, StrategyKind, Trial, TrialSpec, run_trials, sample_trials};
 use std::path::Path;
-use task::Task;
+use tfstl_tools::rescue;
+use tfstl_tools::rescue::episode::{Adaptation, run};
+use tfstl_tools::rescue::variant::{LineSearch, SCALES};
+use tfstl_tools::simulate::{
+    RunOptions, StrategyKind, Trial, TrialSpec, run_trials, sample_trials,
+};
+use tfstl_tools::task::Task;
+
 use tfstl::controller::Strategy;
 use tfstl::optim::Optimizer;
-use tfw::TfwFile;
+use tfstl_tools::tfw::TfwFile;
 
 /// A trial of `tfstl simulate --weights weights/coverage-h32.tfw --seed 1` that TF*-3 fails
 /// (ρ ≈ −0.015): one step of lr 1e-3 at t = 0 lifts the 4-sample estimate to +0.025, adaptation

@@ -12,7 +12,7 @@
 //! reported beside it.
 
 use super::solve::{Problem, SolveError, SolveOptions, signals};
-use crate::demos::driver::{Style, drive};
+use crate::demos::driver::{DriverVersion, Style, drive};
 use crate::simulate::Trial;
 use crate::table::Table;
 use crate::task::Task;
@@ -63,7 +63,7 @@ fn starts(task: &Task, trial: &Trial, given: &[Vec<[f32; NU]>]) -> Vec<Vec<[f32;
     if let Some(roles) = task.driver() {
         let mut rng = Rng::new(0xd41e ^ trial.seed);
         for _ in 0..DRIVER_STARTS {
-            let style = Style::sample(&mut rng);
+            let style = Style::sample(&mut rng, DriverVersion::V2);
             let mut c = drive(task, roles, &trial.env, trial.x0, &style, &mut rng)
                 .map(|run| run.controls)
                 .unwrap_or_default();

@@ -9,31 +9,25 @@
 //! that, which makes every difference a variant shows its own.
 
 use super::variant::{LineSearch, line_search};
-use crate::simulate::Trial;
-use crate::task::{Task, planes};
-use crate::tfw::dispatch::{
-    CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
+use crate::caps::{HOST_CAP, HOST_NS, HOST_TAPES, MAX_SAMPLES};
+use crate::registry::{
+    EncoderInput, HorizonVisitor, HostModel, HostView, ModelVisitor, with_horizon, with_model,
 };
-use crate::tfw::{HOST_CAP, HOST_NS, HOST_NT, HOST_TAPES, TfwFile, lstm_pack, packed};
+use crate::simulate::Trial;
+use crate::task::Task;
+use crate::tfw::TfwFile;
 use cpu_time::ThreadTime;
 use rayon::prelude::*;
 use tfstl::adapt::{AdaptBuffers, AdaptConfig, Estimate, HeadState, adapt};
 use tfstl::dynamics::Dynamics;
-use tfstl::encoder::{CnnScratch, InitStateTape, MlpEncoder, MlpEncoderTape};
-use tfstl::model::{EnvEncoder, Model, NU, NX};
+use tfstl::encoder::InitStateTape;
+use tfstl::model::{NU, NX};
 use tfstl::nn::{DenseParams, LstmState, ParamSet};
 use tfstl::rng::Rng;
 use tfstl::robustness::{TrajectoryBuffers, robustness};
 use tfstl::rollout::{Rollout, Start};
 use tfstl::stl::{Mode, SignalSet};
-use tfstl::weights::{AlignedBlob, decode};
 use tfstl_episodes::Fnv1a;
-
-/// Disturbance samples an episode holds (as the host controller state).
-pub const MAX_SAMPLES: usize = 64;
-
-type HostModel<'a, E, const NH: usize, const NE: usize> =
-    Model<'a, E, NH, NE, HOST_CAP, HOST_NS, HOST_NT>;
 
 /// The adaptation buffers of the study's loop: the host controller's (a tape and a gate tape
 /// per sample up to [`HOST_TAPES`]).
@@ -135,11 +129,10 @@ pub fn run(
             return Err(format!("{} samples: at most {MAX_SAMPLES}", a.samples()));
         }
     }
-    let blob = AlignedBlob::new(&file.bytes);
-    dispatch(
-        &file.shape,
+    with_model(
+        file,
         V {
-            blob: blob.bytes(),
+            file,
             task,
             trials,
             adaptations,
@@ -152,7 +145,7 @@ pub fn run(
 type Out = Result<Vec<Vec<EpisodeRun>>, String>;
 
 struct V<'a> {
-    blob: &'a [u8],
+    file: &'a TfwFile,
     task: &'a Task,
     trials: &'a [Trial],
     adaptations: &'a [Adaptation],
@@ -162,78 +155,25 @@ struct V<'a> {
 impl ModelVisitor for V<'_> {
     type Output = Out;
 
-    fn mlp<const NP: usize, const NE: usize, const NH: usize>(self) -> Out {
-        let d = decode::<MlpEncoder<NP, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
-            .map_err(|e| e.to_string())?;
-        let task = self.task;
-        let input = |t: &Trial| -> Result<Box<[f32; NP]>, String> {
-            let p = task.env_params(&t.env);
-            let a: [f32; NP] = p[..]
-                .try_into()
-                .map_err(|_| format!("the encoder reads {NP} parameters, got {}", p.len()))?;
-            Ok(Box::new(a))
-        };
-        let scratch = || Box::new(MlpEncoderTape::<NE>::zeros());
-        let pack = lstm_pack(&d.model);
-        self.model(&packed(&d.model, &pack), &input, &scratch)
-    }
-
-    fn cnn<
-        const S: usize,
-        const S1: usize,
-        const SP: usize,
-        const S2: usize,
-        const NE: usize,
-        const NH: usize,
-    >(
+    fn visit<E: HostView<NE>, const NE: usize, const NH: usize>(
         self,
-    ) -> Out {
-        let d = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
-            .map_err(|e| e.to_string())?;
-        let task = self.task;
-        let input = |t: &Trial| -> Result<Box<[[[f32; S]; S]; CNN_C]>, String> {
-            let img = task.render(&t.env, S).map_err(|e| e.to_string())?;
-            planes::<_, CNN_C, S>(&img.data, f32::from).ok_or_else(|| "image planes".to_string())
-        };
-        let scratch = || Box::new(CnnScratch::<CNN_C1, S1, SP>::zeros());
-        let pack = lstm_pack(&d.model);
-        self.model(&packed(&d.model, &pack), &input, &scratch)
-    }
-}
-
-impl V<'_> {
-    fn model<E: EnvEncoder<NE> + Sync, const NH: usize, const NE: usize>(
-        &self,
         model: &HostModel<'_, E, NH, NE>,
-        input: &(dyn Fn(&Trial) -> Result<Box<E::Input>, String> + Sync),
-        scratch: &(dyn Fn() -> Box<E::Scratch> + Sync),
     ) -> Out {
-        with_horizon(
-            model.config.horizon as usize,
-            L {
-                v: self,
-                model,
-                input,
-                scratch,
-            },
-        )
-        .map_err(|e| e.0)?
+        with_horizon(model.config.horizon as usize, L { v: &self, model }).map_err(|e| e.0)?
     }
 }
 
-struct L<'m, 'a, E: EnvEncoder<NE>, const NH: usize, const NE: usize> {
+struct L<'m, 'a, E, const NH: usize, const NE: usize> {
     v: &'m V<'m>,
     model: &'m HostModel<'a, E, NH, NE>,
-    input: &'m (dyn Fn(&Trial) -> Result<Box<E::Input>, String> + Sync),
-    scratch: &'m (dyn Fn() -> Box<E::Scratch> + Sync),
 }
 
-impl<E: EnvEncoder<NE> + Sync, const NH: usize, const NE: usize> HorizonVisitor
-    for L<'_, '_, E, NH, NE>
-{
+impl<E: HostView<NE>, const NH: usize, const NE: usize> HorizonVisitor for L<'_, '_, E, NH, NE> {
     type Output = Out;
 
     fn run<const T: usize, const N: usize>(self) -> Out {
+        let task = self.v.task;
+        let encoder = &self.v.file.shape.encoder;
         self.v
             .trials
             .par_iter()
@@ -241,8 +181,10 @@ impl<E: EnvEncoder<NE> + Sync, const NH: usize, const NE: usize> HorizonVisitor
                 if trial.w.len() != T {
                     return Err(format!("trial {}: horizon is {T}", trial.index));
                 }
-                let inp = (self.input)(trial)?;
-                let mut sc = (self.scratch)();
+                let input = EncoderInput::for_env(encoder, task, &trial.env)
+                    .map_err(|e| format!("trial {}: {e}", trial.index))?;
+                let inp = E::input(&input).map_err(|e| format!("trial {}: {e}", trial.index))?;
+                let mut sc = E::scratch();
                 let mut signals = SignalSet::new();
                 self.model
                     .signals(trial.env.params(), &mut signals)
@@ -283,7 +225,7 @@ fn norm<const NH: usize>(g: &DenseParams<NH, NU>) -> f32 {
 }
 
 /// One episode of `trial` under adaptation `a`.
-fn episode<E: EnvEncoder<NE>, const NH: usize, const NE: usize, const T: usize, const N: usize>(
+fn episode<E: HostView<NE>, const NH: usize, const NE: usize, const T: usize, const N: usize>(
     model: &HostModel<'_, E, NH, NE>,
     trial: &Trial,
     init: &LstmState<NH>,

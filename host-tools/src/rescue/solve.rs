@@ -5,15 +5,16 @@
 //! The plant is the runtime's bicycle (`x_{k+1} = f(x_k, actuate(u_k, w_k))`, the closed
 //! loop of `tfstl simulate`), the objective the exact robustness of `x_0 ..= x_T` (the blob's
 //! spec and signals), its gradient the runtime's reverse mode through the spec and the plant.
-//! Each start runs a continuation: projected L-BFGS ([`crate::simulate::lbfgs`]) on the smooth
+//! Each start runs a continuation: projected L-BFGS ([`crate::closed_loop::lbfgs`]) on the smooth
 //! robustness at rising temperatures (log-sum-exp spreads the gradient over every near-active
 //! time step, so the optimiser sees where to go while the exact semantics gives a subgradient
 //! at one sample), then on the exact robustness to convergence. The best exact ρ over all
 //! starts and stages is kept; since every evaluated point is a real control sequence under
 //! the trial's disturbance, ρ > 0 found is a certificate, while ρ ≤ 0 is only evidence.
 
-use crate::simulate::lbfgs::{LbfgsOptions, minimize};
-use crate::tfw::{HOST_CAP, HOST_NS, HostConfig};
+use crate::caps::{HOST_CAP, HOST_NS};
+use crate::closed_loop::lbfgs::{LbfgsOptions, minimize};
+use crate::tfw::HostConfig;
 use tfstl::dynamics::{Bicycle, Dynamics};
 use tfstl::model::{NU, NX};
 use tfstl::rng::Rng;
