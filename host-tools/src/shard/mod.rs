@@ -177,7 +177,7 @@ pub struct End {
 #[derive(Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 enum Line {
-    Header(Header),
+    Header(Box<Header>),
     Trial(Value),
     End(End),
 }
@@ -204,7 +204,7 @@ impl ShardWriter {
             out: BufWriter::new(file),
             records: 0,
         };
-        w.line(&Line::Header(header.clone()))?;
+        w.line(&Line::Header(Box::new(header.clone())))?;
         Ok(w)
     }
 
@@ -441,7 +441,7 @@ impl ShardReader {
         let file = File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         let mut input = BufReader::new(file);
         let header = match read_line(&mut input, &path, 1)? {
-            Some(Line::Header(h)) => h,
+            Some(Line::Header(h)) => *h,
             _ => {
                 return Err(format!(
                     "{}: the first line is not a shard header",
