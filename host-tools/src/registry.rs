@@ -1,7 +1,7 @@
 //! The model shapes the host runs, listed once, and the doors every command goes through.
 //!
 //! Const generics are fixed at compile time, so a blob is run by matching its shape against a
-//! list of instantiations. That list is [`shapes!`]: an encoder kind ([`Encoder`]), its code
+//! list of instantiations. That list is `shapes!`: an encoder kind ([`Encoder`]), its code
 //! size `NE` and the hidden size `NH`. Every command reaches a model through it:
 //!
 //! - [`dispatch`] hands a [`ShapeVisitor`] the const generics of a shape (`convert` builds a
@@ -11,7 +11,7 @@
 //! - [`with_horizon`] does the same for the horizon ([`crate::caps::HORIZONS`]).
 //!
 //! So a blob one command makes, every other runs; a shape that is not listed is refused with
-//! the list ([`supported_text`]). Adding a line to [`shapes!`] adds the shape to every command.
+//! the list ([`supported_text`]). Adding a line to `shapes!` adds the shape to every command.
 
 use crate::caps::{HOST_CAP, HOST_NS, HOST_NT};
 use crate::task::{Env, Task, TaskError, planes};
@@ -66,7 +66,7 @@ macro_rules! table {
     };
 }
 
-/// The shapes of [`shapes!`] as values, in its order.
+/// The shapes of `shapes!` as values, in its order.
 pub const SHAPES: &[ModelShape] = shapes!(table);
 
 /// The shapes this build runs, in words (for error messages).
@@ -88,7 +88,7 @@ pub fn supported_text() -> String {
     format!("this build runs {}", parts.join("; "))
 }
 
-/// The error for a shape [`shapes!`] does not list.
+/// The error for a shape `shapes!` does not list.
 pub fn unsupported(shape: &ModelShape) -> WeightsError {
     WeightsError(format!(
         "unsupported model shape (NH = {}, encoder {}): {}",
@@ -98,7 +98,7 @@ pub fn unsupported(shape: &ModelShape) -> WeightsError {
     ))
 }
 
-/// The code size of the host's CNN on `side`-pixel images, if [`shapes!`] lists that side.
+/// The code size of the host's CNN on `side`-pixel images, if `shapes!` lists that side.
 pub fn cnn_code(side: usize) -> Option<usize> {
     SHAPES.iter().find_map(|s| match s.encoder {
         EncoderShape::Cnn { side: s2, ne, .. } if s2 == side => Some(ne),
