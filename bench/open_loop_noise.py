@@ -2,7 +2,7 @@
 """How far the plant noise alone carries an open-loop plan in the coverage task.
 
 Executes a straight, centred plan (accelerate, cruise, brake to a stop, then full brake) on the
-kinematic bicycle of DESIGN §6 under the disturbance tfstl simulates (a += N(0, 0.05²),
+kinematic bicycle of the paper's coverage task under the disturbance tfstl simulates (a += N(0, 0.05²),
 δ += N(0, 0.02²), added before clamping) and reports how often the final position lies within
 the goal's 1 m radius of where the noise-free plan ends. An upper bound for open-loop success
 of plans shaped like the demonstrations; no plan can do better than its goal phase allows.

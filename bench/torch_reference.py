@@ -3,7 +3,7 @@
 
 The same computations, written the way a user of the paper's code runs them: torch.nn.LSTM
 called once per step, a Linear + tanh head scaled into the control box, the kinematic bicycle
-of DESIGN §6 in torch ops, and stlcg-style robustness (full traces of every sub-formula with
+of the coverage task in torch ops, and stlcg-style robustness (full traces of every sub-formula with
 torch min/max/cummax/unfold; optionally log-sum-exp) of the paper's coverage spec
 
     ((F G[0,8] cov) U (F G goal)) & G !obs,
@@ -46,7 +46,7 @@ MEAN = [5.0, 4.0, 1.57, 1.5]
 STD = [3.0, 6.0, 0.8, 1.5]
 SEED = 0x7F571000
 
-# Kinematic bicycle (DESIGN §6).
+# Kinematic bicycle (the paper's coverage task).
 L_R, L_F, DT, V_MIN, V_MAX = 0.7, 0.5, 0.5, 0.0, 5.0
 U_LO, U_HI = [-3.0, -0.344], [3.0, 0.344]
 W_STD = [0.05, 0.02]
@@ -153,7 +153,7 @@ class Policy(torch.nn.Module):
 
 
 def bicycle(x, u):
-    """One exact step of the kinematic bicycle with a, delta held constant (DESIGN §6)."""
+    """One exact step of the kinematic bicycle with a, delta held constant."""
     px, py, psi, v = x.unbind(-1)
     a, delta = u.unbind(-1)
     v0 = v.clamp(V_MIN, V_MAX)

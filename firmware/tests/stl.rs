@@ -1,4 +1,4 @@
-//! On-target: STL robustness against hand-computed values (DESIGN §4), the exact-mode
+//! On-target: STL robustness against hand-computed values (docs/spec.md semantics), the exact-mode
 //! subgradient, the smooth-mode gradient against central differences, and smooth → exact.
 #![no_std]
 #![no_main]

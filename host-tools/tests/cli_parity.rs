@@ -1,4 +1,4 @@
-//! The PyTorch fixture through the CLI (issue 4 item 5): `tfstl convert --from pytorch
+//! The PyTorch fixture through the CLI: `tfstl convert --from pytorch
 //! policy.safetensors --task coverage`, then `tfstl rollout` with the fixture's x0 and image
 //! (`--image`), TF, zero disturbance — every state of the recorded 55-step run within 1e-4;
 //! and the recorded disturbance, given as a CSV file, likewise.

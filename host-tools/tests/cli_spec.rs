@@ -105,7 +105,7 @@ fn check_prints_canonical_form_depth_horizon_signals() {
 fn check_reads_spec_files_with_comments_and_lines() {
     let f = Tmp::new(
         "paper.stl",
-        "# coverage task (DESIGN §6)\ncov = d_cov < 0 & V < 2\ngoal = d_goal < 0 & V < 0.5\n\
+        "# coverage task\ncov = d_cov < 0 & V < 2\ngoal = d_goal < 0 & V < 0.5\n\
          obs = d_obs < 0\n((F G[0,8] cov) U (F G goal))\n  & G !obs\n",
     );
     let from_file = ok(&["spec", "check", "--spec-file", f.path()]);

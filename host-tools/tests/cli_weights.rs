@@ -168,7 +168,7 @@ fn inspect_shows_shapes_crcs_spec_parameters_and_memory() {
     assert_eq!(j["flash"]["blob"], bytes.len());
 }
 
-/// The coverage spec's exact robustness in f64 (DESIGN §6), by brute force.
+/// The coverage spec's exact robustness in f64 by brute force.
 fn coverage_rho(states: &[[f64; 4]], x_cov: f64) -> f64 {
     let n = states.len();
     let dist = |s: &[f64; 4], c: (f64, f64), r: f64| (s[0] - c.0).hypot(s[1] - c.1) - r;

@@ -42,7 +42,7 @@ fn shipped_file_is_the_built_in_one_and_matches_design() {
         "cov = d_cov < 0 & V < 2; goal = d_goal < 0 & V < 0.5; obs = d_obs < 0; \
          ((F G[0,8] cov) U (F G goal)) & G !obs"
     );
-    // The formula is the DESIGN §6 spec over these signal names.
+    // The formula is the paper's coverage spec over these signal names.
     let mut names = SignalNames::fixed(t.signal_names().iter().cloned());
     let want = parse_host(t.spec_text(), &mut names).expect("spec");
     assert_eq!(

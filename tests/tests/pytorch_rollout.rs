@@ -1,4 +1,4 @@
-//! Closed-loop parity with PyTorch (issue 3): the fixture's `STLCNNPolicy` (NH 128, CNN on a
+//! Closed-loop parity with PyTorch: the fixture's `STLCNNPolicy` (NH 128, CNN on a
 //! 4×480×480 image), converted by `tfstl_tools::convert`, decoded by the runtime and run for
 //! the fixture's 55 steps — through the controller (`Model::reset`, `Controller::step`, plant
 //! `step(x, actuate(u, w))`) and through `Rollout::forward` — with zero and with the recorded

@@ -1,7 +1,7 @@
 //! STL spec text: the parser (text → [`Formula`]), the canonical printer (formula → text), and
 //! the signal-name resolver between them.
 //!
-//! Syntax (DESIGN §4): `!`, `&`, `|`, `->`, `F[a,b]`, `G[a,b]`, `φ U[a,b] ψ` (interval `[a,b]`,
+//! Syntax (docs/spec.md): `!`, `&`, `|`, `->`, `F[a,b]`, `G[a,b]`, `φ U[a,b] ψ` (interval `[a,b]`,
 //! `[a,inf]`, or omitted for `[0,inf]`), parentheses, predicates `name OP number` with
 //! `OP ∈ {<, <=, >, >=}`. Tightest first: unary (`!`, `F`, `G`), `U`, `&`, `|`, `->`; `->` is
 //! right-associative, the others left. Before the formula, definitions `name = formula`

@@ -13,7 +13,7 @@ pub struct TaskFile {
     pub name: String,
     /// Control steps `T`; a trajectory has `T + 1` states.
     pub horizon: u32,
-    /// STL spec text (DESIGN §4 syntax, definitions allowed) over the signal names.
+    /// STL spec text (docs/spec.md syntax, definitions allowed) over the signal names.
     pub spec: String,
     /// Bicycle parameters.
     pub dynamics: DynamicsFile,

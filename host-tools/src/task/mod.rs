@@ -12,7 +12,7 @@
 //! |---|---|
 //! | `name` | letters, digits, `_`, `-`; written into demonstration files |
 //! | `horizon` | control steps `T` (trajectories have `T + 1` states) |
-//! | `spec` | STL text (DESIGN §4, definitions allowed) over the signal names |
+//! | `spec` | STL text (docs/spec.md, definitions allowed) over the signal names |
 //! | `[dynamics]` | bicycle `l_r`, `l_f`, `dt`, `v_min`, `v_max`, `u_min`/`u_max` = `[a, δ]`, `disturbance_std` |
 //! | `[env]` | `names`, training range `lo`/`hi` (each `~ U[lo, hi)`), optional `ood` |
 //! | `[initial]` | `lo`/`hi` of the initial-state box over `[x, y, ψ, V]` |

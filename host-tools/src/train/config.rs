@@ -1,5 +1,5 @@
 //! The training configuration (`tfstl train --config FILE.toml`): every key optional except
-//! `[model]`, defaults are the paper's (DESIGN §5 and the authors' published hyper-parameters),
+//! `[model]`, defaults are the paper's (the paper's and the authors' published hyper-parameters),
 //! unknown keys are rejected.
 //!
 //! ```toml
