@@ -10,7 +10,8 @@
 mod inputs;
 mod run;
 
-pub use inputs::{EnvArg, EnvInfo, parse_env_arg};
+pub use inputs::{EncoderInput, EnvArg, EnvInfo, encoder_input, env_info, env_values, parse_env_arg};
+pub use run::MAX_SAMPLES;
 
 use crate::tfw::{TfwFile, WeightsError};
 use std::io::Write;
