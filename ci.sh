@@ -86,4 +86,25 @@ timeout 1800 cargo run --release --locked -q -p tfstl-tools -- verify-latency --
   --strategies tf,tfstar1,tfstar3 --samples 1 \
   --flash-kib 1024 --ram-kib 192 --snapshot firmware/footprint-h128-full-gates.txt
 
+# ---- Python package (python/) ------------------------------------------------------------
+# A fresh venv; `pip install ./python` builds the abi3 wheel through maturin (PyPI) from this
+# checkout; the tests compare the package with the release CLI (built above, or here).
+step "python: venv, pip install ./python numpy pytest torch, pytest python/tests"
+cargo build --release --locked -q -p tfstl-tools
+target_dir=$(cargo metadata --format-version 1 --no-deps --locked \
+  | python3 -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')
+py_venv="${TFSTL_CI_VENV:-${TMPDIR:-/tmp}/tfstl-python-ci-venv}"
+rm -rf "$py_venv"
+if ! python3 -m venv "$py_venv" 2>/dev/null; then
+  export DEBIAN_FRONTEND=noninteractive
+  timeout 600 apt-get update -qq
+  timeout 900 apt-get install -y -qq --no-install-recommends python3-venv
+  python3 -m venv "$py_venv"
+fi
+py="$py_venv/bin/python"
+timeout 600 "$py" -m pip install -q --upgrade pip
+timeout 1800 "$py" -m pip install -q ./python numpy pytest torch
+TFSTL_BIN="$target_dir/release/tfstl" timeout 1200 "$py" -m pytest -q python/tests
+# ---- end of the Python package's step -----------------------------------------------------
+
 printf '\nci.sh: all green in %ss\n' "$(( $(date +%s) - start ))"

@@ -257,18 +257,12 @@ pub struct Controller {
     link: Mutex<Link>,
 }
 
-/// A float sequence of exactly `K` finite values.
+/// A float sequence of exactly `K` values (the runtime judges their range and finiteness).
 fn floats<const K: usize>(what: &str, v: Vec<f64>) -> PyResult<[f32; K]> {
     let a: [f64; K] = v.try_into().map_err(|v: Vec<f64>| {
         PyValueError::new_err(format!("{what}: expected {K} numbers, found {}", v.len()))
     })?;
-    let out = a.map(|x| x as f32);
-    if out.iter().any(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{what}: expected finite numbers, found {a:?}"
-        )));
-    }
-    Ok(out)
+    Ok(a.map(|x| x as f32))
 }
 
 impl Controller {

@@ -75,9 +75,13 @@ pub fn explain_json(
     let table = SignalTable::new(names.to_vec(), n, data)
         .ok_or_else(|| "explain needs at least one signal and one sample".to_owned())?;
     let e = tfstl_tools::spec_eval::explain(f, &table).map_err(|e| format!("{e}"))?;
+    // Numbers as the CLI writes them (serde's shortest f32 decimals), read back as JSON.
     let num = |x: f32| -> serde_json::Value {
         if x.is_finite() {
-            serde_json::json!(x)
+            serde_json::to_string(&x)
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or(serde_json::Value::Null)
         } else if x.is_nan() {
             serde_json::json!("nan")
         } else if x > 0.0 {

@@ -37,8 +37,8 @@ fn as_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py
     Ok(a.cast_into::<PyUntypedArray>()?)
 }
 
-/// Copies `src` (shape `(N,)` or `(B, N)`) into `out[b][slot][t]`, converting to f32 and
-/// rejecting non-finite samples.
+/// Copies the first `n` samples of each row of `a` (shape `(N,)` or `(B, N)`) into
+/// `out[b][slot][t]`, converting to f32; rejects a non-finite sample anywhere in the row.
 fn copy_into<T: numpy::Element + Copy + Into<f64>>(
     a: &Bound<'_, PyArrayDyn<T>>,
     name: &str,
@@ -52,18 +52,23 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
         PyValueError::new_err(format!("signal `{name}`: cannot read the array: {e}"))
     })?;
     let view = ro.as_array();
-    let rows = if view.ndim() == 1 { 1 } else { view.shape()[0] };
+    let one = view.ndim() == 1;
+    let rows = if one { 1 } else { view.shape()[0] };
+    let full = view.shape()[view.ndim() - 1];
     let flat = view.as_slice();
     for b in 0..rows {
         let dst = &mut out[(b * count + slot) * n..(b * count + slot + 1) * n];
-        match flat {
+        // Branch-free folds, so the check of a long row vectorises.
+        let finite = match flat {
             Some(s) => {
-                for (d, &v) in dst.iter_mut().zip(&s[b * n..(b + 1) * n]) {
+                let row = &s[b * full..(b + 1) * full];
+                for (d, &v) in dst.iter_mut().zip(row) {
                     *d = conv(v);
                 }
+                row.iter().fold(true, |ok, &v| ok & conv(v).is_finite())
             }
             None => {
-                let row = if view.ndim() == 1 {
+                let row = if one {
                     view.view()
                 } else {
                     view.index_axis(numpy::ndarray::Axis(0), b)
@@ -71,31 +76,43 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
                 for (d, &v) in dst.iter_mut().zip(row.iter()) {
                     *d = conv(v);
                 }
+                row.iter().fold(true, |ok, &v| ok & conv(v).is_finite())
             }
-        }
-        if let Some(t) = dst.iter().position(|v| !v.is_finite()) {
-            let at = if view.ndim() == 1 {
-                format!("t={t}")
+        };
+        if !finite {
+            let row = if one {
+                view.view()
             } else {
-                format!("[{b}, {t}]")
+                view.index_axis(numpy::ndarray::Axis(0), b)
             };
-            let shown: f64 = match flat {
-                Some(s) => s[b * n + t].into(),
-                None => f64::from(dst[t]),
+            let (t, v) = row
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !conv(**v).is_finite())
+                .map_or((0, f64::NAN), |(t, &v)| (t, v.into()));
+            let at = if one { format!("t={t}") } else { format!("[{b}, {t}]") };
+            let (shown, why) = if v.is_nan() {
+                ("nan".to_owned(), "")
+            } else if v.is_finite() {
+                (v.to_string(), " (not finite as float32)")
+            } else {
+                (if v > 0.0 { "inf" } else { "-inf" }.to_owned(), "")
             };
             return Err(PyValueError::new_err(format!(
-                "signal `{name}`: expected finite samples, found {shown} at {at}"
+                "signal `{name}`: expected finite samples, found {shown} at {at}{why}"
             )));
         }
     }
     Ok(())
 }
 
-/// Gathers the signals `names` from the mapping `signals`.
+/// Gathers the signals `names` from the mapping `signals`, keeping the first `take` samples
+/// (all when `None`); every sample is checked.
 pub fn gather(
     py: Python<'_>,
     names: &[String],
     signals: &Bound<'_, PyAny>,
+    take: Option<usize>,
 ) -> PyResult<Gathered> {
     if !signals.is_instance_of::<PyDict>()
         && !signals.hasattr("__getitem__").unwrap_or(false)
@@ -156,6 +173,7 @@ pub fn gather(
         [b, n] => (Some(b), n),
         _ => unreachable!("checked above"),
     };
+    let n = take.map_or(n, |k| k.clamp(1, n));
     let count = names.len();
     let total = batch
         .unwrap_or(1)

@@ -85,6 +85,21 @@ impl Spec {
         Ok(out)
     }
 
+    /// Samples that suffice: exact ρ(0) depends on the first `horizon + 1` samples only (every
+    /// window it reads ends there, and exact min/max of the same samples are the same bits).
+    /// Smooth until reads its recursion to the end of the signal, traces and gradients need
+    /// every sample: those take all.
+    fn take(&self, mode: Mode, what: What) -> Option<usize> {
+        match (mode, what) {
+            (Mode::Exact, What::Rho) => self
+                .formula
+                .horizon()
+                .and_then(|h| usize::try_from(h).ok())
+                .and_then(|h| h.checked_add(1)),
+            _ => None,
+        }
+    }
+
     /// Gathers `signals`, runs `what` without the GIL.
     fn eval(
         &self,
@@ -94,7 +109,7 @@ impl Spec {
         what: What,
     ) -> PyResult<(Gathered, Out)> {
         let mode = host::mode(smooth).map_err(PyValueError::new_err)?;
-        let mut g = gather(py, &self.names, signals)?;
+        let mut g = gather(py, &self.names, signals, self.take(mode, what))?;
         let data = std::mem::take(&mut g.data);
         let (g, out) = py.detach(|| {
             let g = Gathered { data, ..g };
@@ -218,26 +233,22 @@ impl Spec {
         smooth: Option<f64>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
         let (g, mut out) = self.eval(py, signals, smooth, What::Grad)?;
-        let d = PyDict::new(py);
         let per = g.elements() * g.n;
-        for (i, name) in self.names.iter().enumerate().rev() {
-            let v = out.grad.split_off(i * per);
+        let mut parts = Vec::with_capacity(self.names.len());
+        for i in (0..self.names.len()).rev() {
+            parts.push(out.grad.split_off(i * per));
+        }
+        let d = PyDict::new(py);
+        for (name, v) in self.names.iter().zip(parts.into_iter().rev()) {
             d.set_item(name, Self::rows(py, &g, v)?)?;
         }
-        // Insertion order = the spec's signal order.
-        let ordered = PyDict::new(py);
-        for name in &self.names {
-            if let Some(v) = d.get_item(name)? {
-                ordered.set_item(name, v)?;
-            }
-        }
-        Ok((Self::rho_object(py, &g, out.rho)?, ordered))
+        Ok((Self::rho_object(py, &g, out.rho)?, d))
     }
 
     /// Which predicate and sample decide ρ(0) (exact semantics), as `tfstl spec eval
     /// --explain --json` reports it: `{"rho", "steps", "decided_by", "lines"}`.
     fn explain<'py>(&self, py: Python<'py>, signals: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
-        let g = gather(py, &self.names, signals)?;
+        let g = gather(py, &self.names, signals, None)?;
         if g.batch.is_some() {
             return Err(PyValueError::new_err(
                 "explain takes one trace per signal (1-D arrays), not a batch",
@@ -265,10 +276,12 @@ impl Spec {
         repeat: usize,
     ) -> PyResult<Vec<f64>> {
         let mode = host::mode(smooth).map_err(PyValueError::new_err)?;
-        let g = gather(py, &self.names, signals)?;
         let what = if grad { What::Grad } else { What::Rho };
+        let g = gather(py, &self.names, signals, self.take(mode, what))?;
         py.detach(|| {
             let mut ws = Vec::new();
+            // One untimed call sizes the workspace, as a Spec's first call does.
+            self.run(&g, mode, what, &mut ws)?;
             let mut times = Vec::with_capacity(repeat);
             for _ in 0..repeat {
                 let t0 = Instant::now();

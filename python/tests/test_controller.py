@@ -152,7 +152,7 @@ def test_controller_errors(repo):
         ctl.reset([1.0, 2.0], (0, 0, 0, 1))
     with pytest.raises(ValueError, match="x0: expected 4 numbers"):
         ctl.reset([5.0], (0, 0, 0))
-    with pytest.raises(ValueError, match="x0: expected finite"):
+    with pytest.raises(ValueError, match="cannot start the episode: initial state"):
         ctl.reset([5.0], (0, 0, float("nan"), 1))
     with pytest.raises(ValueError, match="image: this blob's encoder is an MLP"):
         ctl.reset([5.0], (0, 0, 0, 1), image=np.zeros((4, 64, 64), np.uint8))
@@ -175,7 +175,7 @@ def test_cnn_image_input(repo):
     ctl = tfstl.Controller(blob, "tf")
     with pytest.raises(ValueError, match=r"image: shape \[4, 64, 64\], the blob's CNN reads \[4, 480, 480\]"):
         ctl.reset([5.0], (0, 0, 0, 1), image=np.zeros((4, 64, 64), np.uint8))
-    with pytest.raises(TypeError, match="image: dtype <f8, expected uint8 or float32"):
+    with pytest.raises(TypeError, match="image: dtype float64, expected uint8 or float32"):
         ctl.reset([5.0], (0, 0, 0, 1), image=np.zeros((4, 480, 480)))
     # An explicit image equal to the task's rendering gives the same controls as rendering.
     rendered = tfstl.Controller(blob, "tf")
@@ -196,13 +196,15 @@ def test_simulate_matches_cli_json(cli, repo):
     got = tfstl.simulate(repo / H32, trials=3, strategies=["tf", "tfstar1"], seed=5)
 
     def strip(v):
-        """Drops timings (and the path as written), which differ between runs."""
+        """Drops the timings, which differ between runs."""
         if isinstance(v, dict):
-            return {k: strip(x) for k, x in v.items() if "ns" not in k and "time" not in k and k not in ("weights", "elapsed_s", "cpu")}
+            return {k: strip(x) for k, x in v.items() if k not in ("seconds", "timing", "step_ns", "step_cpu_ns")}
         if isinstance(v, list):
             return [strip(x) for x in v]
         return v
 
+    assert got["weights"] == str(repo / H32) and want["weights"] == H32
+    got["weights"] = want["weights"]
     assert strip(got) == strip(want)
     assert got["trials"] and len(got["trials"]) == 3
 
@@ -262,7 +264,7 @@ def test_convert_errors(cli, tmp_path):
     sd64 = {k: v.double() for k, v in sd.items()}
     sd64["stats.mean"] = torch.zeros(6)
     sd64["stats.std"] = torch.ones(6)
-    with pytest.raises(ValueError, match="is float64, expected float32"):
+    with pytest.raises(ValueError, match="is f64, expected float32"):
         tfstl.convert(sd64, task="coverage")
     broken = dict(sd)
     broken["lstm.weight_hh_l0"] = torch.zeros(3, 3)

@@ -74,7 +74,7 @@ def compare_with_cli(cli, tmp_path, text, sig, smooth):
     assert isinstance(rho, float)
     np.testing.assert_array_equal(np.float32(rho), np.float32(cli_float(want["rho"])))
     trace = spec.trace(sig, smooth=smooth)
-    assert trace.dtype == np.float32 and trace.shape == sig[NAMES[0]].shape
+    assert trace.dtype == np.float32 and trace.shape == sig[spec.signals[0]].shape
     np.testing.assert_array_equal(trace, np.array([cli_float(v) for v in want["trace"]], np.float32))
     rho2, grad = spec.robustness_and_grad(sig, smooth=smooth)
     assert np.float32(rho2) == np.float32(rho) or (math.isinf(rho) and rho == rho2)
