@@ -191,6 +191,14 @@ def stlcgpp_formula(kind: str, w: Optional[int]):
 # ---------------------------------------------------------------- rows
 
 
+def attempt(row: Row, key: str, f: Callable[[], float]) -> None:
+    """Times f into row.t[key]; a peer that refuses the computation gets a note instead."""
+    try:
+        row.t[key] = f()
+    except Exception as e:  # noqa: BLE001 -- the peer's own refusal, reported verbatim
+        row.notes.append(f"{key}: no ({type(e).__name__}: {str(e).splitlines()[0]})")
+
+
 def temporal_row(kind: str, w: int, n: int, min_time: float, peers: set) -> Row:
     text = {"F": f"F[0,{w}] (x > 0)", "G": f"G[0,{w}] (x > 0)", "U": f"(x > 0) U[0,{w}] (y > 0.2)"}[kind]
     row = Row(text, n, 1)
@@ -233,7 +241,7 @@ def temporal_row(kind: str, w: int, n: int, min_time: float, peers: set) -> Row:
         row.t["sentil.rho"] = timeit(lambda: f.robustness(tr), min_time)
         row.t["sentil.trace"] = timeit(lambda: f.robustness_signal(tr), min_time)
         cfg = sentil.SmoothConfig(temperature=BETA)
-        row.t["sentil.grad"] = timeit(lambda: f.smooth_value_and_gradient(tr, cfg), min_time)
+        attempt(row, "sentil.grad", lambda: timeit(lambda: f.smooth_value_and_gradient(tr, cfg), min_time))
         cmpf = f if kind != "U" else sentil.Formula.parse(f"(x > 0) U[0,{w}] ((x > 0) & (y > 0.2))")
         k = n - w
         row.agree["sentil"] = agreement(cmpf.robustness_signal(tr)[:k], mine_trace[:k])
@@ -281,7 +289,7 @@ def coverage_row(n: int, batch: int, min_time: float, peers: set) -> Row:
         row.t["sentil.rho"] = timeit(lambda: [f.robustness(t) for t in trs], min_time)
         row.t["sentil.trace"] = timeit(lambda: [f.robustness_signal(t) for t in trs], min_time)
         cfg = sentil.SmoothConfig(temperature=BETA)
-        row.t["sentil.grad"] = timeit(lambda: [f.smooth_value_and_gradient(t, cfg) for t in trs], min_time)
+        attempt(row, "sentil.grad", lambda: timeit(lambda: [f.smooth_value_and_gradient(t, cfg) for t in trs], min_time))
         row.agree["sentil.rho"] = agreement(np.array([fc.robustness(t) for t in trs]), mine)
     if "stlcgpp" in peers:
         if n > 1000:

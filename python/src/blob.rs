@@ -49,7 +49,9 @@ impl Blob {
     #[staticmethod]
     fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
         let bytes = data.to_vec();
-        let f = py.detach(|| host::parse_blob(bytes)).map_err(PyValueError::new_err)?;
+        let f = py
+            .detach(|| host::parse_blob(bytes))
+            .map_err(PyValueError::new_err)?;
         Ok(Blob {
             file: Arc::new(f),
             path: None,
@@ -80,7 +82,8 @@ impl Blob {
             .path
             .as_ref()
             .map_or_else(|| "<bytes>".to_owned(), |p| p.display().to_string());
-        let json = host::inspect_json(&self.file, &shown, samples).map_err(PyValueError::new_err)?;
+        let json =
+            host::inspect_json(&self.file, &shown, samples).map_err(PyValueError::new_err)?;
         py.import("json")?.call_method1("loads", (json,))
     }
 
@@ -105,7 +108,12 @@ impl Blob {
     /// One step of the blob's plant, `x' = step(x, actuate(u, w))` (the disturbance `w`
     /// defaults to zero), as `tfstl rollout` integrates it.
     #[pyo3(signature = (x, u, w=None))]
-    fn plant_step(&self, x: Vec<f64>, u: Vec<f64>, w: Option<Vec<f64>>) -> PyResult<(f32, f32, f32, f32)> {
+    fn plant_step(
+        &self,
+        x: Vec<f64>,
+        u: Vec<f64>,
+        w: Option<Vec<f64>>,
+    ) -> PyResult<(f32, f32, f32, f32)> {
         let x = to_f32::<4>("x", x)?;
         let u = to_f32::<2>("u", u)?;
         let w = match w {
@@ -133,9 +141,9 @@ impl Blob {
 
 fn to_f32<const K: usize>(what: &str, v: Vec<f64>) -> PyResult<[f32; K]> {
     let n = v.len();
-    let a: [f64; K] = v.try_into().map_err(|_| {
-        PyValueError::new_err(format!("{what}: expected {K} numbers, found {n}"))
-    })?;
+    let a: [f64; K] = v
+        .try_into()
+        .map_err(|_| PyValueError::new_err(format!("{what}: expected {K} numbers, found {n}")))?;
     let out = a.map(|x| x as f32);
     if out.iter().any(|x| !x.is_finite()) {
         return Err(PyValueError::new_err(format!(
@@ -156,9 +164,9 @@ pub fn encoder_input(
     let (named, values) = if let Ok(d) = env.cast::<PyDict>() {
         let mut kv = Vec::with_capacity(d.len());
         for (k, v) in d.iter() {
-            let k: String = k.extract().map_err(|_| {
-                PyTypeError::new_err("env: keys must be parameter names (str)")
-            })?;
+            let k: String = k
+                .extract()
+                .map_err(|_| PyTypeError::new_err("env: keys must be parameter names (str)"))?;
             let v: f64 = v
                 .extract()
                 .map_err(|_| PyTypeError::new_err(format!("env: `{k}` must be a number")))?;
@@ -171,7 +179,12 @@ pub fn encoder_input(
         })?;
         (None, Some(v.into_iter().map(|x| x as f32).collect()))
     };
-    for v in named.iter().flatten().map(|(_, v)| v).chain(values.iter().flatten()) {
+    for v in named
+        .iter()
+        .flatten()
+        .map(|(_, v)| v)
+        .chain(values.iter().flatten())
+    {
         if !v.is_finite() {
             return Err(PyValueError::new_err(format!(
                 "env: expected finite numbers, found {v}"
@@ -180,7 +193,8 @@ pub fn encoder_input(
     }
     let (env, info) = host::environment(f, named, values).map_err(PyValueError::new_err)?;
     let Some(img) = image else {
-        let input = host::encoder_input(f, &info, &env, None).map_err(|e| PyValueError::new_err(e.0))?;
+        let input =
+            host::encoder_input(f, &info, &env, None).map_err(|e| PyValueError::new_err(e.0))?;
         return Ok((env, input));
     };
     let EncoderShape::Cnn { channels, side, .. } = f.shape.encoder else {
@@ -188,9 +202,9 @@ pub fn encoder_input(
             "image: this blob's encoder is an MLP over the environment parameters",
         ));
     };
-    let a = img.cast::<PyUntypedArray>().map_err(|_| {
-        PyTypeError::new_err("image: expected a numpy array (uint8 or float32)")
-    })?;
+    let a = img
+        .cast::<PyUntypedArray>()
+        .map_err(|_| PyTypeError::new_err("image: expected a numpy array (uint8 or float32)"))?;
     if a.shape() != [channels, side, side] {
         return Err(PyValueError::new_err(format!(
             "image: shape {:?}, the blob's CNN reads [{channels}, {side}, {side}]",

@@ -2,8 +2,8 @@
 //! `tfstl/__init__.py` give them their keyword arguments and turn paths and blobs into files).
 
 use crate::host::{self, RolloutArgs, SimulateArgs};
-use numpy::ndarray::Array2;
 use numpy::IntoPyArray;
+use numpy::ndarray::Array2;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -24,9 +24,9 @@ pub fn _rollout<'py>(
     steps: Option<usize>,
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let x0: [f64; 4] = x0
-        .try_into()
-        .map_err(|v: Vec<f64>| PyValueError::new_err(format!("x0: expected 4 numbers, found {}", v.len())))?;
+    let x0: [f64; 4] = x0.try_into().map_err(|v: Vec<f64>| {
+        PyValueError::new_err(format!("x0: expected 4 numbers, found {}", v.len()))
+    })?;
     let x0 = x0.map(|v| v as f32);
     if x0.iter().any(|v| !v.is_finite()) {
         return Err(PyValueError::new_err("x0: expected four finite numbers"));
@@ -45,7 +45,9 @@ pub fn _rollout<'py>(
         steps,
         seed,
     };
-    let (states, controls, rho) = py.detach(|| host::rollout(a)).map_err(PyValueError::new_err)?;
+    let (states, controls, rho) = py
+        .detach(|| host::rollout(a))
+        .map_err(PyValueError::new_err)?;
     let d = PyDict::new(py);
     let k = states.len();
     let s = Array2::from_shape_vec((k, 4), states.into_iter().flatten().collect())
@@ -87,7 +89,8 @@ pub fn _simulate(
         threads,
         progress,
     };
-    py.detach(|| host::simulate(a)).map_err(PyValueError::new_err)
+    py.detach(|| host::simulate(a))
+        .map_err(PyValueError::new_err)
 }
 
 /// Writes `tensors` (a list of `(name, dtype, shape, bytes)` with numpy dtype strings such as

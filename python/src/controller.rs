@@ -8,8 +8,8 @@
 //! the Python object is dropped.
 
 use crate::host::{
-    self, CNN_C, CNN_C1, EncoderInput, HorizonVisitor, HostCnn, HostState, MAX_SAMPLES,
-    ModelVisitor, TfwFile, HOST_CAP, HOST_NS, HOST_NT,
+    self, CNN_C, CNN_C1, EncoderInput, HOST_CAP, HOST_NS, HOST_NT, HorizonVisitor, HostCnn,
+    HostState, MAX_SAMPLES, ModelVisitor, TfwFile,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -83,14 +83,20 @@ impl ModelVisitor for Serve<'_> {
         let pack = host::lstm_pack(&d.model);
         let model = host::packed(&d.model, &pack);
         let mut scratch = MlpEncoderTape::zeros();
-        serve(&model, self.strategy, self.ends, &mut scratch, &|input| match input {
-            EncoderInput::Params(p) => <[f32; NP]>::try_from(&p[..])
-                .map(Box::new)
-                .map_err(|_| Fail::Value(format!("the MLP encoder reads {NP} parameters"))),
-            EncoderInput::Image(_) => Err(Fail::Value(
-                "image: this blob's encoder is an MLP over the environment parameters".into(),
-            )),
-        })
+        serve(
+            &model,
+            self.strategy,
+            self.ends,
+            &mut scratch,
+            &|input| match input {
+                EncoderInput::Params(p) => <[f32; NP]>::try_from(&p[..])
+                    .map(Box::new)
+                    .map_err(|_| Fail::Value(format!("the MLP encoder reads {NP} parameters"))),
+                EncoderInput::Image(_) => Err(Fail::Value(
+                    "image: this blob's encoder is an MLP over the environment parameters".into(),
+                )),
+            },
+        )
     }
 
     fn cnn<
@@ -103,18 +109,27 @@ impl ModelVisitor for Serve<'_> {
     >(
         self,
     ) -> Result<(), String> {
-        let d = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(
-            self.blob,
-        )
-        .map_err(|e| e.to_string())?;
+        let d = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
+            .map_err(|e| e.to_string())?;
         let pack = host::lstm_pack(&d.model);
         let model = host::packed(&d.model, &pack);
         let mut scratch: Box<CnnScratch<CNN_C1, S1, SP>> = Box::new(CnnScratch::zeros());
-        serve(&model, self.strategy, self.ends, &mut *scratch, &|input| match input {
-            EncoderInput::Image(px) => host::planes::<_, CNN_C, S>(&px, |p| p)
-                .ok_or_else(|| Fail::Value(format!("image: the CNN reads [{CNN_C}, {S}, {S}]"))),
-            EncoderInput::Params(_) => Err(Fail::Value("the CNN encoder reads an image".into())),
-        })
+        serve(
+            &model,
+            self.strategy,
+            self.ends,
+            &mut *scratch,
+            &|input| match input {
+                EncoderInput::Image(px) => {
+                    host::planes::<_, CNN_C, S>(&px, |p| p).ok_or_else(|| {
+                        Fail::Value(format!("image: the CNN reads [{CNN_C}, {S}, {S}]"))
+                    })
+                }
+                EncoderInput::Params(_) => {
+                    Err(Fail::Value("the CNN encoder reads an image".into()))
+                }
+            },
+        )
     }
 }
 
@@ -308,7 +323,9 @@ impl Controller {
     fn call(&self, py: Python<'_>, cmd: Cmd) -> PyResult<Option<Stepped>> {
         py.detach(|| match self.link.lock() {
             Ok(l) => l.call(cmd),
-            Err(_) => Err(Fail::Runtime("the controller failed in another thread".into())),
+            Err(_) => Err(Fail::Runtime(
+                "the controller failed in another thread".into(),
+            )),
         })
         .map_err(PyErr::from)
     }
@@ -318,7 +335,12 @@ impl Controller {
 impl Controller {
     #[new]
     #[pyo3(signature = (blob, strategy="tf", seed=0))]
-    fn new(py: Python<'_>, blob: &Bound<'_, crate::blob::Blob>, strategy: &str, seed: u64) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        blob: &Bound<'_, crate::blob::Blob>,
+        strategy: &str,
+        seed: u64,
+    ) -> PyResult<Self> {
         let strategy = host::parse_strategy(strategy)
             .map_err(|e| PyValueError::new_err(format!("strategy: {e}")))?;
         let file = blob.get().file();

@@ -11,9 +11,7 @@ pub use tfstl_tools::task::planes;
 pub use tfstl_tools::tfw::dispatch::{
     CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
 };
-pub use tfstl_tools::tfw::{
-    EncoderShape, HOST_NS, HOST_NT, HostState, TfwFile, lstm_pack, packed,
-};
+pub use tfstl_tools::tfw::{EncoderShape, HOST_NS, HOST_NT, HostState, TfwFile, lstm_pack, packed};
 
 use tfstl::controller::Strategy;
 use tfstl::stl::{Mode, Node};
@@ -268,8 +266,7 @@ pub fn convert(
         note,
     };
     let shown = path.display().to_string();
-    let c = tfstl_tools::convert::convert(&o)
-        .map_err(|e| e.0.replacen(&shown, source, 1))?;
+    let c = tfstl_tools::convert::convert(&o).map_err(|e| e.0.replacen(&shown, source, 1))?;
     // The blob records the input's name as its provenance source; a file written for the
     // conversion is not a name worth keeping, so the blob is rebuilt with the caller's.
     let mut f = TfwFile::parse(c.bytes)?;
@@ -289,8 +286,7 @@ pub fn write_safetensors(
     use safetensors::tensor::TensorView;
     let mut views = Vec::with_capacity(tensors.len());
     for (name, dtype, shape, data) in tensors {
-        let v = TensorView::new(*dtype, shape.clone(), data)
-            .map_err(|e| format!("{name}: {e}"))?;
+        let v = TensorView::new(*dtype, shape.clone(), data).map_err(|e| format!("{name}: {e}"))?;
         views.push((name.clone(), v));
     }
     let bytes = safetensors::serialize(views, None).map_err(|e| e.to_string())?;
@@ -306,9 +302,7 @@ pub fn mode(smooth: Option<f64>) -> Result<Mode, String> {
             if beta.is_finite() && beta > 0.0 {
                 Ok(Mode::Smooth { beta })
             } else {
-                Err(format!(
-                    "smooth: expected a finite number > 0, found `{b}`"
-                ))
+                Err(format!("smooth: expected a finite number > 0, found `{b}`"))
             }
         }
     }

@@ -90,7 +90,11 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
                 .enumerate()
                 .find(|(_, v)| !conv(**v).is_finite())
                 .map_or((0, f64::NAN), |(t, &v)| (t, v.into()));
-            let at = if one { format!("t={t}") } else { format!("[{b}, {t}]") };
+            let at = if one {
+                format!("t={t}")
+            } else {
+                format!("[{b}, {t}]")
+            };
             let (shown, why) = if v.is_nan() {
                 ("nan".to_owned(), "")
             } else if v.is_finite() {
@@ -114,9 +118,7 @@ pub fn gather(
     signals: &Bound<'_, PyAny>,
     take: Option<usize>,
 ) -> PyResult<Gathered> {
-    if !signals.is_instance_of::<PyDict>()
-        && !signals.hasattr("__getitem__").unwrap_or(false)
-    {
+    if !signals.is_instance_of::<PyDict>() && !signals.hasattr("__getitem__").unwrap_or(false) {
         return Err(PyTypeError::new_err(format!(
             "signals: expected a dict of signal name -> array, found {}",
             signals.get_type().name()?

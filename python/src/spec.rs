@@ -49,7 +49,13 @@ fn stl_err(e: StlError) -> PyErr {
 impl Spec {
     /// Runs `what` on every batch element of `g` (no Python objects touched: called with the
     /// GIL released).
-    fn run(&self, g: &Gathered, mode: Mode, what: What, ws: &mut Vec<f32>) -> Result<Out, StlError> {
+    fn run(
+        &self,
+        g: &Gathered,
+        mode: Mode,
+        what: What,
+        ws: &mut Vec<f32>,
+    ) -> Result<Out, StlError> {
         let f = &*self.formula;
         let (n, count, bs) = (g.n, g.count, g.elements());
         let need = workspace_floats(f.len(), n);
@@ -58,10 +64,22 @@ impl Spec {
         }
         let mut out = Out {
             rho: vec![0.0; bs],
-            trace: if what == What::Trace { vec![0.0; bs * n] } else { Vec::new() },
-            grad: if what == What::Grad { vec![0.0; bs * count * n] } else { Vec::new() },
+            trace: if what == What::Trace {
+                vec![0.0; bs * n]
+            } else {
+                Vec::new()
+            },
+            grad: if what == What::Grad {
+                vec![0.0; bs * count * n]
+            } else {
+                Vec::new()
+            },
         };
-        let mut grad = if what == What::Grad { vec![0.0; count * n] } else { Vec::new() };
+        let mut grad = if what == What::Grad {
+            vec![0.0; count * n]
+        } else {
+            Vec::new()
+        };
         for b in 0..bs {
             let s = Signals::new(&g.data[b * count * n..(b + 1) * count * n], n)?;
             let mut w = Workspace::new(&mut ws[..need], &mut []);
@@ -122,7 +140,11 @@ impl Spec {
         Ok((g, out.map_err(stl_err)?))
     }
 
-    fn rho_object<'py>(py: Python<'py>, g: &Gathered, rho: Vec<f32>) -> PyResult<Bound<'py, PyAny>> {
+    fn rho_object<'py>(
+        py: Python<'py>,
+        g: &Gathered,
+        rho: Vec<f32>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         Ok(match g.batch {
             None => rho[0].into_pyobject(py)?.into_any(),
             Some(_) => PyArray1::from_vec(py, rho).into_any(),
@@ -192,7 +214,9 @@ impl Spec {
         format!("Spec({:?})", host::spec_text(&self.formula, &self.names))
     }
 
-    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
         let py = slf.py();
         let cls = slf.get_type().into_any();
         let args = PyTuple::new(py, [slf.get().source.clone()])?;
@@ -247,7 +271,11 @@ impl Spec {
 
     /// Which predicate and sample decide ρ(0) (exact semantics), as `tfstl spec eval
     /// --explain --json` reports it: `{"rho", "steps", "decided_by", "lines"}`.
-    fn explain<'py>(&self, py: Python<'py>, signals: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn explain<'py>(
+        &self,
+        py: Python<'py>,
+        signals: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let g = gather(py, &self.names, signals, None)?;
         if g.batch.is_some() {
             return Err(PyValueError::new_err(
@@ -257,9 +285,7 @@ impl Spec {
         let (f, names, n) = (&*self.formula, &self.names, g.n);
         let data = g.data;
         let json = py
-            .detach(|| {
-                host::explain_json(f, names, n, data, false).map(|v| v.to_string())
-            })
+            .detach(|| host::explain_json(f, names, n, data, false).map(|v| v.to_string()))
             .map_err(PyValueError::new_err)?;
         py.import("json")?.call_method1("loads", (json,))
     }

@@ -206,7 +206,7 @@ def test_simulate_matches_cli_json(cli, repo):
     assert got["weights"] == str(repo / H32) and want["weights"] == H32
     got["weights"] = want["weights"]
     assert strip(got) == strip(want)
-    assert got["trials"] and len(got["trials"]) == 3
+    assert got["trials"] == 3 and len(got["results"]) == 3
 
 
 class PaperPolicy(torch.nn.Module):
