@@ -10,7 +10,9 @@
 mod inputs;
 mod run;
 
-pub use inputs::{EncoderInput, EnvArg, EnvInfo, encoder_input, env_info, env_values, parse_env_arg};
+pub use inputs::{
+    EncoderInput, EnvArg, EnvInfo, encoder_input, env_info, env_values, parse_env_arg,
+};
 pub use run::MAX_SAMPLES;
 
 use crate::tfw::{TfwFile, WeightsError};
