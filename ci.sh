@@ -107,7 +107,7 @@ fi
 # ---- Python package (python/) ------------------------------------------------------------
 # A fresh venv; `pip install ./python` builds the abi3 wheel through maturin (PyPI) from this
 # checkout; the tests compare the package with the release CLI (built above, or here).
-step "python: venv, pip install ./python numpy pytest torch, pytest python/tests"
+step "python: venv, pip install torch (CPU) ./python numpy pytest, pytest python/tests"
 cargo build --release --locked -q -p tfstl-tools
 target_dir=$(cargo metadata --format-version 1 --no-deps --locked \
   | python3 -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')
@@ -121,7 +121,14 @@ if ! python3 -m venv "$py_venv" 2>/dev/null; then
 fi
 py="$py_venv/bin/python"
 timeout 600 "$py" -m pip install -q --upgrade pip
-timeout 1800 "$py" -m pip install -q ./python numpy pytest torch
+# torch's CPU wheels (about 200 MB) from PyTorch's own index; where that index cannot be
+# reached, PyPI's torch (the CUDA build, several GB) does the same job on the CPU.
+torch_index="${TFSTL_TORCH_INDEX-https://download.pytorch.org/whl/cpu}"
+if [ -z "$torch_index" ] || ! timeout 900 "$py" -m pip install -q --retries 1 --timeout 20 \
+  --index-url "$torch_index" torch; then
+  timeout 1800 "$py" -m pip install -q torch
+fi
+timeout 1800 "$py" -m pip install -q ./python numpy pytest
 TFSTL_BIN="$target_dir/release/tfstl" timeout 1200 "$py" -m pytest -q python/tests
 # ---- end of the Python package's step -----------------------------------------------------
 

@@ -2,7 +2,9 @@
 
 Rows: ``F[0,w] p``, ``G[0,w] p``, ``p U[0,w] q`` (p = ``x > 0``, q = ``y > 0.2``) for
 w in {10, 100, 1000} at N = 100 000 (one trace), and the coverage formula
-``((F G[0,8] cov) U (F G goal)) & G !obs`` at N = 56 and N = 5 000 with a batch of 64.
+``((F G[0,8] cov) U (F G goal)) & G !obs`` at N = 56 and N = 5 000 with a batch of 64, and
+``F[0,100] p``, ``G[0,100] p`` at N = 5 000 with a batch of 64 (the batch shape stlcgpp reaches at
+that length: its unbounded until does not fit in memory there).
 
 Columns (median seconds of one call; each peer on inputs already in its own format, tfstl from
 numpy dicts):
@@ -47,6 +49,9 @@ import logging  # noqa: E402
 logging.disable(logging.WARNING)  # RTAMT warns about its implicit output variable
 
 BETA = 10.0
+# RTAMT's bounded until costs O(N w^2): at w = 1000, N = 100 000 hours of Python; above this
+# window it is reported as not run unless asked for.
+RTAMT_UNTIL_MAX_W = 100
 COVERAGE = (
     "cov = d_cov < 0 & V < 2; goal = d_goal < 0 & V < 0.5; obs = d_obs < 0\n"
     "((F G[0,8] cov) U (F G goal)) & G !obs"
@@ -179,12 +184,16 @@ def stlcgpp_formula(kind: str, w: Optional[int]):
         return Until(p, q, interval=iv)
     if kind == "Ustrict":
         return Until(p, And(p, q), interval=iv)
-    if kind == "coverage":
+    if kind in ("coverage", "coverage_strict"):
         d_cov, v, d_goal, d_obs = (Predicate(n, (lambda i: lambda s: s[..., i])(i)) for i, n in enumerate(["d_cov", "V", "d_goal", "d_obs"]))
         cov = And(LessThan(d_cov, 0.0), LessThan(v, 2.0))
         goal = And(LessThan(d_goal, 0.0), LessThan(v, 0.5))
         obs = LessThan(d_obs, 0.0)
-        return And(Until(Eventually(Always(cov, interval=[0, 8])), Eventually(Always(goal))), Always(Negation(obs)))
+        left = Eventually(Always(cov, interval=[0, 8]))
+        right = Eventually(Always(goal))
+        if kind == "coverage_strict":  # tfstl's until in stlcgpp's strict one
+            right = And(left, right)
+        return And(Until(left, right), Always(Negation(obs)))
     raise ValueError(kind)
 
 
@@ -217,7 +226,12 @@ def temporal_row(kind: str, w: int, n: int, min_time: float, peers: set) -> Row:
     # Trace engine time = a forward pass over every sample: robustness on a formula whose
     # horizon covers the signal costs the same; use the engine's exact gradient-free run on
     # the full signal through trace's own call.
-    if "rtamt" in peers:
+    if "rtamt" in peers and kind == "U" and w > RTAMT_UNTIL_MAX_W:
+        row.notes.append(
+            f"rtamt: not run (its bounded until is a nested loop of w^2 / 2 min operations per "
+            f"sample: {n * w * w / 2:.0e} at w = {w}, N = {n}; --rtamt-until-max-w {w} runs it)"
+        )
+    elif "rtamt" in peers:
         op = {"F": f"eventually[0,{w}](x > 0)", "G": f"always[0,{w}](x > 0)", "U": f"(x > 0) until[0,{w}] (y > 0.2)"}[kind]
         rs = rtamt_spec(op, ["x", "y"])
         row.t["rtamt"] = timeit(lambda: rtamt_eval(rs, sig), min_time)
@@ -248,6 +262,46 @@ def temporal_row(kind: str, w: int, n: int, min_time: float, peers: set) -> Row:
         row.agree["sentil.rho"] = agreement(np.array([cmpf.robustness(tr)]), np.array([mine_rho]))
     if "stlcgpp" in peers:
         row.notes.append(f"stlcgpp: no (a [N+{w}+1, N] matrix per operator at N = {n})")
+    return row
+
+
+def batch_row(kind: str, w: int, n: int, batch: int, min_time: float, peers: set) -> Row:
+    """A bounded operator over a batch: the one shape stlcgpp reaches at N = 5 000 (its masks
+    are [N + w + 1, N]); tfstl against stlcgpp forward and forward + backward."""
+    text = {"F": f"F[0,{w}] (x > 0)", "G": f"G[0,{w}] (x > 0)"}[kind]
+    row = Row(text, n, batch)
+    sig = signals(n, batch, seed=n + w)
+    spec = tfstl.Spec(text)
+    med = statistics.median
+    mine = spec.robustness(sig)
+    row.t["robustness"] = timeit(lambda: spec.robustness(sig), min_time)
+    row.t["robustness.engine"] = med(spec._engine_seconds(sig, repeat=max(3, int(min_time / row.t["robustness"]))))
+    row.t["trace"] = timeit(lambda: spec.trace(sig), min_time)
+    row.t["grad"] = timeit(lambda: spec.robustness_and_grad(sig), min_time)
+    row.t["grad.engine"] = med(spec._engine_seconds(sig, grad=True, repeat=max(3, int(min_time / row.t["grad"]))))
+    row.t["grad.smooth"] = timeit(lambda: spec.robustness_and_grad(sig, smooth=BETA), min_time)
+    row.t["grad.smooth.engine"] = med(spec._engine_seconds(sig, smooth=BETA, grad=True, repeat=max(3, int(min_time / row.t["grad.smooth"]))))
+    if "stlcgpp" in peers:
+        import torch
+
+        torch.set_num_threads(1)
+        phi = stlcgpp_formula(kind, w)
+        xs = torch.tensor(np.stack([sig["x"], sig["y"]], axis=-1), dtype=torch.float32)  # (B, N, 2)
+
+        def fwd():
+            return torch.stack([phi(xs[b], approx_method="true")[0] for b in range(batch)])
+
+        def fwd_bwd():
+            x = xs.clone().requires_grad_(True)
+            r = torch.stack([phi(x[b], approx_method="logsumexp", temperature=BETA)[0] for b in range(batch)])
+            r.sum().backward()
+            return x.grad
+
+        attempt(row, "stlcgpp.fwd", lambda: timeit(fwd, min_time))
+        attempt(row, "stlcgpp.fwdbwd", lambda: timeit(fwd_bwd, min_time))
+        if "stlcgpp.fwd" in row.t:
+            with torch.no_grad():
+                row.agree["stlcgpp"] = agreement(fwd().numpy(), mine)
     return row
 
 
@@ -315,8 +369,9 @@ def coverage_row(n: int, batch: int, min_time: float, peers: set) -> Row:
 
             row.t["stlcgpp.fwd"] = timeit(lambda: fwd(), min_time)
             row.t["stlcgpp.fwdbwd"] = timeit(fwd_bwd, min_time)
+            strict = stlcgpp_formula("coverage_strict", None)
             with torch.no_grad():
-                got = fwd().numpy()
+                got = torch.stack([strict(xs[b], approx_method="true")[0] for b in range(batch)]).numpy()
             row.agree["stlcgpp"] = agreement(got, mine)
     return row
 
@@ -390,51 +445,80 @@ def table(rows: List[Row]) -> str:
     return "\n".join(out)
 
 
+def cpu_model() -> str:
+    """The CPU's model name as the kernel reports it (a VM may hide part of it)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def main() -> None:
+    global RTAMT_UNTIL_MAX_W
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="short timings, no RTAMT on w = 1000")
+    ap.add_argument("--quick", action="store_true", help="short timings (0.2 s per measurement)")
+    ap.add_argument("--rtamt-until-max-w", type=int, default=RTAMT_UNTIL_MAX_W,
+                    help="largest until window RTAMT runs (its until is O(N w^2))")
     ap.add_argument("--min-time", type=float, default=None, help="seconds per measurement (default 1)")
     ap.add_argument("--peers", default="rtamt,mstlo,sentil,stlcgpp")
     ap.add_argument("--json", help="write the raw timings here")
     ap.add_argument("--md", help="write the tables here")
     a = ap.parse_args()
     min_time = a.min_time or (0.2 if a.quick else 1.0)
+    RTAMT_UNTIL_MAX_W = a.rtamt_until_max_w
     peers = set(p for p in a.peers.split(",") if p)
     load0 = os.getloadavg()
-    rows = []
+    rows: List[Row] = []
+
+    def dump() -> str:
+        """The tables and raw timings so far (rewritten after every row)."""
+        load1 = os.getloadavg()
+        head = (
+            f"Taken on {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+            f"tfstl {tfstl.__version__}; load average {load0[0]:.1f} before, {load1[0]:.1f} "
+            f"after (1 min); {min_time} s per measurement."
+        )
+        text = head + "\n\n" + table(rows) + "\n\nKnown semantic differences:\n\n" + "\n".join(
+            f"- {k}: {v}" for k, v in SEMANTICS.items() if k in peers
+        )
+        if a.md:
+            with open(a.md, "w") as f:
+                f.write(text + "\n")
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(
+                    {
+                        "cpu": cpu_model(),
+                        "load": [load0, load1],
+                        "min_time": min_time,
+                        "rows": [
+                            {"name": r.name, "n": r.n, "batch": r.batch, "seconds": r.t, "agree": r.agree, "notes": r.notes}
+                            for r in rows
+                        ],
+                    },
+                    f,
+                    indent=1,
+                )
+        return text
+
     for kind in ("F", "G", "U"):
         for w in (10, 100, 1000):
             rows.append(temporal_row(kind, w, 100_000, min_time, peers))
             print(f"done {rows[-1].name}", file=sys.stderr)
+            dump()
     for n in (56, 5000):
         rows.append(coverage_row(n, 64, min_time, peers))
         print(f"done {rows[-1].name}", file=sys.stderr)
-    load1 = os.getloadavg()
-    head = (
-        f"Taken on {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}, tfstl {tfstl.__version__}; load average "
-        f"{load0[0]:.1f} before, {load1[0]:.1f} after (1 min)."
-    )
-    text = head + "\n\n" + table(rows) + "\n\nKnown semantic differences:\n\n" + "\n".join(
-        f"- {k}: {v}" for k, v in SEMANTICS.items() if k in peers
-    )
-    print(text)
-    if a.md:
-        with open(a.md, "w") as f:
-            f.write(text + "\n")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(
-                {
-                    "load": [load0, load1],
-                    "rows": [
-                        {"name": r.name, "n": r.n, "batch": r.batch, "seconds": r.t, "agree": r.agree, "notes": r.notes}
-                        for r in rows
-                    ],
-                },
-                f,
-                indent=1,
-            )
+        dump()
+    for kind in ("F", "G"):
+        rows.append(batch_row(kind, 100, 5000, 64, min_time, peers))
+        print(f"done {rows[-1].name} B=64", file=sys.stderr)
+        dump()
+    print(dump())
 
 
 if __name__ == "__main__":

@@ -38,7 +38,8 @@ fn as_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py
 }
 
 /// Copies the first `n` samples of each row of `a` (shape `(N,)` or `(B, N)`) into
-/// `out[b][slot][t]`, converting to f32; rejects a non-finite sample anywhere in the row.
+/// `out[b][slot][t]`, converting to f32; rejects a copied sample that is not finite as f32
+/// (samples past `n` are neither read by the engine nor checked).
 fn copy_into<T: numpy::Element + Copy + Into<f64>>(
     a: &Bound<'_, PyArrayDyn<T>>,
     name: &str,
@@ -58,14 +59,12 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
     let flat = view.as_slice();
     for b in 0..rows {
         let dst = &mut out[(b * count + slot) * n..(b * count + slot + 1) * n];
-        // Branch-free folds, so the check of a long row vectorises.
-        let finite = match flat {
+        match flat {
             Some(s) => {
                 let row = &s[b * full..(b + 1) * full];
                 for (d, &v) in dst.iter_mut().zip(row) {
                     *d = conv(v);
                 }
-                row.iter().fold(true, |ok, &v| ok & conv(v).is_finite())
             }
             None => {
                 let row = if one {
@@ -76,9 +75,10 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
                 for (d, &v) in dst.iter_mut().zip(row.iter()) {
                     *d = conv(v);
                 }
-                row.iter().fold(true, |ok, &v| ok & conv(v).is_finite())
             }
-        };
+        }
+        // A branch-free fold over the converted samples, so the check of a long row vectorises.
+        let finite = dst.iter().fold(true, |ok, v| ok & v.is_finite());
         if !finite {
             let row = if one {
                 view.view()
@@ -87,6 +87,7 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
             };
             let (t, v) = row
                 .iter()
+                .take(n)
                 .enumerate()
                 .find(|(_, v)| !conv(**v).is_finite())
                 .map_or((0, f64::NAN), |(t, &v)| (t, v.into()));
@@ -111,7 +112,7 @@ fn copy_into<T: numpy::Element + Copy + Into<f64>>(
 }
 
 /// Gathers the signals `names` from the mapping `signals`, keeping the first `take` samples
-/// (all when `None`); every sample is checked.
+/// (all when `None`); every kept sample is checked.
 pub fn gather(
     py: Python<'_>,
     names: &[String],

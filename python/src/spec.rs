@@ -32,7 +32,8 @@ struct Out {
 ///
 /// `Spec(text)` parses `text`; a bad spec raises `ValueError` with the CLI's one-line message.
 /// Signals are a dict of name -> array: `(N,)` for one trace, `(B, N)` for a batch of B
-/// traces, float32 or float64 (computed in float32, the engine's precision), finite.
+/// traces, float32 or float64 (computed in float32, the engine's precision); every sample a
+/// call reads must be finite (exact `robustness` reads the first `horizon + 1` samples only).
 #[pyclass(module = "tfstl._tfstl", name = "Spec", frozen)]
 pub struct Spec {
     formula: Box<HostFormula>,
@@ -223,7 +224,8 @@ impl Spec {
         Ok((cls, args))
     }
 
-    /// ρ at t = 0: a float, or a float32 array `(B,)` for a batch.
+    /// ρ at t = 0: a float, or a float32 array `(B,)` for a batch. Exact semantics reads (and
+    /// checks) the first `horizon + 1` samples only.
     #[pyo3(signature = (signals, smooth=None))]
     fn robustness<'py>(
         &self,

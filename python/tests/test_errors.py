@@ -57,6 +57,22 @@ def test_non_finite(bad):
         SPEC.robustness({"x": np.array([1e300, 0.0]), "y": np.zeros(2)})
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_samples_past_the_horizon_are_not_read_by_exact_robustness(bad):
+    spec = tfstl.Spec("G[0,3] (x < 1)")
+    x = np.zeros(10, np.float32)
+    want = spec.robustness({"x": x})
+    x[4] = bad  # past the horizon (3): exact rho(0) does not read it
+    assert spec.robustness({"x": x}) == want
+    x[3] = bad
+    with pytest.raises(ValueError, match=r"signal `x`: expected finite samples, found .* at t=3"):
+        spec.robustness({"x": x})
+    x[3] = 0.0
+    for call in (spec.trace, spec.robustness_and_grad, lambda s: spec.robustness(s, smooth=2.0)):
+        with pytest.raises(ValueError, match=r"signal `x`: expected finite samples, found .* at t=4"):
+            call({"x": x})
+
+
 @pytest.mark.parametrize("beta", [0.0, -1.0, float("nan"), float("inf")])
 def test_bad_temperature(beta):
     with pytest.raises(ValueError, match=r"smooth: expected a finite number > 0"):

@@ -145,6 +145,12 @@ def test_errors():
     with pytest.raises(ValueError, match=r"expected \(\*batch, N\)"):
         tt.robustness(spec, {"x": torch.tensor(1.0), "y": torch.tensor(1.0)})
     bad = torch.zeros(5)
-    bad[2] = float("nan")
-    with pytest.raises(ValueError, match=r"signal `x`: expected finite samples, found nan at \[0, 2\]"):
+    bad[0] = float("nan")
+    with pytest.raises(ValueError, match=r"signal `x`: expected finite samples, found nan at \[0, 0\]"):
         tt.robustness(spec, {"x": bad, "y": ok})
+    # Exact rho(0) without a gradient reads the first horizon + 1 samples; the gradient all.
+    bad = torch.zeros(5)
+    bad[2] = float("nan")
+    assert tt.robustness(spec, {"x": bad, "y": ok}).item() == spec.robustness({"x": np.zeros(5, np.float32), "y": np.zeros(5, np.float32)})
+    with pytest.raises(ValueError, match=r"signal `x`: expected finite samples, found nan at \[0, 2\]"):
+        tt.robustness(spec, {"x": bad.requires_grad_(True), "y": ok})

@@ -16,7 +16,8 @@ class Spec:
     CLI's one-line message.
 
     Signals are a dict of name -> array: ``(N,)`` for one trace or ``(B, N)`` for a batch,
-    float32 or float64 (computed in float32), finite. ``smooth=beta`` selects smooth
+    float32 or float64 (computed in float32); every sample a call reads must be finite (exact
+    ``robustness`` reads the first ``horizon + 1`` samples only). ``smooth=beta`` selects smooth
     (log-sum-exp) semantics at temperature ``beta > 0``; ``None`` exact min/max.
     """
 
@@ -39,7 +40,8 @@ class Spec:
     def robustness(
         self, signals: Mapping[str, _Signal], smooth: Optional[float] = None
     ) -> Union[float, npt.NDArray[np.float32]]:
-        """rho at t = 0: a float, or float32 ``(B,)`` for a batch."""
+        """rho at t = 0: a float, or float32 ``(B,)`` for a batch (exact semantics reads the
+        first ``horizon + 1`` samples only)."""
     def trace(
         self, signals: Mapping[str, _Signal], smooth: Optional[float] = None
     ) -> npt.NDArray[np.float32]:
