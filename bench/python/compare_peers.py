@@ -17,8 +17,8 @@ numpy dicts):
 - mstlo-python (``DelayedQuantitative`` monitor over the whole trace, ``update_batch``);
 - SENTIL (``Formula.robustness`` = rho(0), ``robustness_signal`` = the trace,
   ``smooth_value_and_gradient`` = smooth rho(0) and its gradient);
-- stlcgpp (PyTorch, exact ``approx_method="true"`` forward, and forward + backward with
-  ``logsumexp`` at the same temperature).
+- stlcgpp (PyTorch, one thread: exact ``approx_method="true"`` forward, which computes the
+  whole trace, and forward + backward with ``logsumexp`` at the same temperature).
 
 Every peer's values are compared with tfstl's on the samples where both are defined (see
 ``SEMANTICS`` for the known differences, which are rewritten away before comparing).
@@ -69,8 +69,11 @@ SEMANTICS = {
     "unbounded operators (the coverage formula needs them).",
     "stlcgpp": "stlcgpp builds [N + b + 1, N] masked matrices per temporal operator (and N of "
     "them for an unbounded until): at N = 100 000 that is 10^10 elements per operator; its "
-    "until is strict like RTAMT's; its logsumexp soft min/max is over the padded matrix rows, "
-    "so its smooth values differ from tfstl's (compared in exact mode only).",
+    "until equals tfstl's on random traces (not strict), but a bounded G whose window runs "
+    "past the last sample is -10^9 (violated) where tfstl cuts the window at the last sample, "
+    "so the coverage formula (F G[0,8] cov inside an unbounded until) differs; its "
+    "logsumexp soft min/max is over the padded matrix rows, so its smooth values differ from "
+    "tfstl's (compared in exact mode only).",
 }
 
 
@@ -184,16 +187,12 @@ def stlcgpp_formula(kind: str, w: Optional[int]):
         return Until(p, q, interval=iv)
     if kind == "Ustrict":
         return Until(p, And(p, q), interval=iv)
-    if kind in ("coverage", "coverage_strict"):
+    if kind == "coverage":
         d_cov, v, d_goal, d_obs = (Predicate(n, (lambda i: lambda s: s[..., i])(i)) for i, n in enumerate(["d_cov", "V", "d_goal", "d_obs"]))
         cov = And(LessThan(d_cov, 0.0), LessThan(v, 2.0))
         goal = And(LessThan(d_goal, 0.0), LessThan(v, 0.5))
         obs = LessThan(d_obs, 0.0)
-        left = Eventually(Always(cov, interval=[0, 8]))
-        right = Eventually(Always(goal))
-        if kind == "coverage_strict":  # tfstl's until in stlcgpp's strict one
-            right = And(left, right)
-        return And(Until(left, right), Always(Negation(obs)))
+        return And(Until(Eventually(Always(cov, interval=[0, 8])), Eventually(Always(goal))), Always(Negation(obs)))
     raise ValueError(kind)
 
 
@@ -369,9 +368,8 @@ def coverage_row(n: int, batch: int, min_time: float, peers: set) -> Row:
 
             row.t["stlcgpp.fwd"] = timeit(lambda: fwd(), min_time)
             row.t["stlcgpp.fwdbwd"] = timeit(fwd_bwd, min_time)
-            strict = stlcgpp_formula("coverage_strict", None)
             with torch.no_grad():
-                got = torch.stack([strict(xs[b], approx_method="true")[0] for b in range(batch)]).numpy()
+                got = fwd().numpy()
             row.agree["stlcgpp"] = agreement(got, mine)
     return row
 
@@ -413,14 +411,14 @@ def table(rows: List[Row]) -> str:
     out.append("")
     out.append("Speed-up of tfstl over each peer on the same computation (peer time / tfstl time):")
     out.append("")
-    out.append("| formula | N | B | RTAMT / trace | mstlo / trace | SENTIL ρ(0) / ρ(0) | SENTIL trace / trace | SENTIL ∇ / ∇ smooth | stlcgpp fwd / ρ(0) | stlcgpp fwd+bwd / ∇ smooth |")
+    out.append("| formula | N | B | RTAMT / trace | mstlo / trace | SENTIL ρ(0) / ρ(0) | SENTIL trace / trace | SENTIL ∇ / ∇ smooth | stlcgpp fwd / trace | stlcgpp fwd+bwd / ∇ smooth |")
     out.append("|" + "---|" * 10)
     for r in rows:
         t = r.t.get
         out.append(
             f"| `{r.name}` | {r.n} | {r.batch} | {ratio(t('rtamt'), t('trace'))} | {ratio(t('mstlo'), t('trace'))} "
             f"| {ratio(t('sentil.rho'), t('robustness'))} | {ratio(t('sentil.trace'), t('trace'))} "
-            f"| {ratio(t('sentil.grad'), t('grad.smooth'))} | {ratio(t('stlcgpp.fwd'), t('robustness'))} "
+            f"| {ratio(t('sentil.grad'), t('grad.smooth'))} | {ratio(t('stlcgpp.fwd'), t('trace'))} "
             f"| {ratio(t('stlcgpp.fwdbwd'), t('grad.smooth'))} |"
         )
     out.append("")
