@@ -227,5 +227,5 @@ pub fn encoder_input(
     if data.iter().any(|v| !v.is_finite()) {
         return Err(PyValueError::new_err("image: holds NaN or infinity"));
     }
-    Ok((env, EncoderInput::Image(data)))
+    Ok((env, EncoderInput::Image { channels, data }))
 }

@@ -8,8 +8,7 @@
 //! the Python object is dropped.
 
 use crate::host::{
-    self, CNN_C, CNN_C1, EncoderInput, HOST_CAP, HOST_NS, HOST_NT, HorizonVisitor, HostCnn,
-    HostState, MAX_SAMPLES, ModelVisitor, TfwFile,
+    self, EncoderInput, HorizonVisitor, HostModel, HostState, HostView, ModelVisitor, TfwFile,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -17,9 +16,7 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use tfstl::adapt::AdaptReport;
 use tfstl::controller::{StepError, Strategy};
-use tfstl::encoder::{CnnScratch, MlpEncoder, MlpEncoderTape};
-use tfstl::model::{EnvEncoder, Model, NU, NX};
-use tfstl::weights::{AlignedBlob, decode};
+use tfstl::model::{NU, NX};
 
 /// A message to the worker.
 pub enum Cmd {
@@ -67,9 +64,8 @@ struct Ends {
     tx: Sender<Reply>,
 }
 
-/// Decodes the blob at its const generics and serves commands until the controller is dropped.
+/// Serves commands with the decoded blob until the controller is dropped.
 struct Serve<'a> {
-    blob: &'a [u8],
     strategy: Strategy,
     ends: &'a Ends,
 }
@@ -77,101 +73,37 @@ struct Serve<'a> {
 impl ModelVisitor for Serve<'_> {
     type Output = Result<(), String>;
 
-    fn mlp<const NP: usize, const NE: usize, const NH: usize>(self) -> Result<(), String> {
-        let d = decode::<MlpEncoder<NP, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
-            .map_err(|e| e.to_string())?;
-        let pack = host::lstm_pack(&d.model);
-        let model = host::packed(&d.model, &pack);
-        let mut scratch = MlpEncoderTape::zeros();
-        serve(
-            &model,
-            self.strategy,
-            self.ends,
-            &mut scratch,
-            &|input| match input {
-                EncoderInput::Params(p) => <[f32; NP]>::try_from(&p[..])
-                    .map(Box::new)
-                    .map_err(|_| Fail::Value(format!("the MLP encoder reads {NP} parameters"))),
-                EncoderInput::Image(_) => Err(Fail::Value(
-                    "image: this blob's encoder is an MLP over the environment parameters".into(),
-                )),
-            },
-        )
-    }
-
-    fn cnn<
-        const S: usize,
-        const S1: usize,
-        const SP: usize,
-        const S2: usize,
-        const NE: usize,
-        const NH: usize,
-    >(
+    fn visit<V: HostView<NE>, const NE: usize, const NH: usize>(
         self,
+        model: &HostModel<'_, V, NH, NE>,
     ) -> Result<(), String> {
-        let d = decode::<HostCnn<S, S1, SP, S2, NE>, NH, NE, HOST_CAP, HOST_NS, HOST_NT>(self.blob)
-            .map_err(|e| e.to_string())?;
-        let pack = host::lstm_pack(&d.model);
-        let model = host::packed(&d.model, &pack);
-        let mut scratch: Box<CnnScratch<CNN_C1, S1, SP>> = Box::new(CnnScratch::zeros());
-        serve(
-            &model,
-            self.strategy,
-            self.ends,
-            &mut *scratch,
-            &|input| match input {
-                EncoderInput::Image(px) => {
-                    host::planes::<_, CNN_C, S>(&px, |p| p).ok_or_else(|| {
-                        Fail::Value(format!("image: the CNN reads [{CNN_C}, {S}, {S}]"))
-                    })
-                }
-                EncoderInput::Params(_) => {
-                    Err(Fail::Value("the CNN encoder reads an image".into()))
-                }
-            },
-        )
+        let h = Horizon {
+            model,
+            strategy: self.strategy,
+            ends: self.ends,
+            scratch: V::scratch(),
+        };
+        host::with_horizon(model.config.horizon as usize, h).map_err(|e| e.0)?
     }
 }
 
-/// Turns a reset's encoder input into the encoder's input type.
-type ToInput<'f, E, const NE: usize> =
-    &'f dyn Fn(EncoderInput) -> Result<Box<<E as EnvEncoder<NE>>::Input>, Fail>;
-
-/// Serves with `model`.
-fn serve<E: EnvEncoder<NE>, const NH: usize, const NE: usize>(
-    model: &Model<'_, E, NH, NE, HOST_CAP, HOST_NS, HOST_NT>,
-    strategy: Strategy,
-    ends: &Ends,
-    scratch: &mut E::Scratch,
-    input: ToInput<'_, E, NE>,
-) -> Result<(), String> {
-    let h = Horizon {
-        model,
-        strategy,
-        ends,
-        scratch,
-        input,
-    };
-    host::with_horizon(model.config.horizon as usize, h).map_err(|e| e.0)?
-}
-
-struct Horizon<'m, 'a, E: EnvEncoder<NE>, const NH: usize, const NE: usize> {
-    model: &'m Model<'a, E, NH, NE, HOST_CAP, HOST_NS, HOST_NT>,
+/// The decoded model at its horizon's const generics.
+struct Horizon<'m, 'a, V: HostView<NE>, const NH: usize, const NE: usize> {
+    model: &'m HostModel<'a, V, NH, NE>,
     strategy: Strategy,
     ends: &'m Ends,
-    scratch: &'m mut E::Scratch,
-    input: ToInput<'m, E, NE>,
+    scratch: Box<V::Scratch>,
 }
 
-impl<E: EnvEncoder<NE>, const NH: usize, const NE: usize> HorizonVisitor
-    for Horizon<'_, '_, E, NH, NE>
+impl<V: HostView<NE>, const NH: usize, const NE: usize> HorizonVisitor
+    for Horizon<'_, '_, V, NH, NE>
 {
     type Output = Result<(), String>;
 
-    fn run<const T: usize, const N: usize>(self) -> Result<(), String> {
+    fn run<const T: usize, const N: usize>(mut self) -> Result<(), String> {
         let model = self.model;
         let ctl = model.controller(self.strategy);
-        let mut st: Box<HostState<NH, T, N, MAX_SAMPLES>> = Box::new(HostState::new());
+        let mut st: Box<HostState<NH, T, N>> = Box::new(HostState::new());
         // Decoded and allocated: the constructor may return.
         if self.ends.tx.send(Ok(None)).is_err() {
             return Ok(());
@@ -183,9 +115,9 @@ impl<E: EnvEncoder<NE>, const NH: usize, const NE: usize> HorizonVisitor
                     input,
                     x0,
                     seed,
-                } => (self.input)(input).and_then(|inp| {
+                } => V::input(&input).map_err(Fail::Value).and_then(|inp| {
                     model
-                        .reset(&ctl, &mut st, &env, &inp, &x0, seed, self.scratch)
+                        .reset(&ctl, &mut st, &env, &inp, &x0, seed, &mut self.scratch)
                         .map(|()| None)
                         .map_err(|e| Fail::Value(format!("cannot start the episode: {e}")))
                 }),
@@ -288,13 +220,12 @@ impl Controller {
         let f = Arc::clone(&file);
         std::thread::Builder::new()
             .name("tfstl-controller".into())
+            .stack_size(host::WORKER_STACK)
             .spawn(move || {
                 let ends = Ends { rx: wrx, tx: wtx };
-                let blob = AlignedBlob::new(&f.bytes);
-                let served = host::dispatch(
-                    &f.shape,
+                let served = host::with_model(
+                    &f,
                     Serve {
-                        blob: blob.bytes(),
                         strategy,
                         ends: &ends,
                     },

@@ -3,15 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-pub use tfstl_tools::rollout_cmd::{
-    EncoderInput, EnvArg, EnvInfo, MAX_SAMPLES, encoder_input, env_info, env_values,
+pub use tfstl_tools::closed_loop::{HostState, WORKER_STACK};
+pub use tfstl_tools::registry::{
+    EncoderInput, HorizonVisitor, HostModel, HostView, ModelVisitor, with_horizon, with_model,
 };
-pub use tfstl_tools::spec::{HOST_CAP, HostFormula};
-pub use tfstl_tools::task::planes;
-pub use tfstl_tools::tfw::dispatch::{
-    CNN_C, CNN_C1, HorizonVisitor, HostCnn, ModelVisitor, dispatch, with_horizon,
-};
-pub use tfstl_tools::tfw::{EncoderShape, HOST_NS, HOST_NT, HostState, TfwFile, lstm_pack, packed};
+pub use tfstl_tools::rollout::{EnvArg, EnvInfo, encoder_input, env_info, env_values};
+pub use tfstl_tools::spec::HostFormula;
+pub use tfstl_tools::tfw::{EncoderShape, TfwFile};
 
 use tfstl::controller::Strategy;
 use tfstl::stl::{Mode, Node};
@@ -69,10 +67,10 @@ pub fn explain_json(
     data: Vec<f32>,
     smooth: bool,
 ) -> Result<serde_json::Value, String> {
-    use tfstl_tools::signal_csv::SignalTable;
+    use tfstl_tools::spec::csv::SignalTable;
     let table = SignalTable::new(names.to_vec(), n, data)
         .ok_or_else(|| "explain needs at least one signal and one sample".to_owned())?;
-    let e = tfstl_tools::spec_eval::explain(f, &table).map_err(|e| format!("{e}"))?;
+    let e = tfstl_tools::spec::eval::explain(f, &table).map_err(|e| format!("{e}"))?;
     // Numbers as the CLI writes them (serde's shortest f32 decimals), read back as JSON.
     let num = |x: f32| -> serde_json::Value {
         if x.is_finite() {
@@ -103,12 +101,12 @@ pub fn explain_json(
 
 /// Parses a strategy name as `tfstl rollout --strategy` does.
 pub fn parse_strategy(s: &str) -> Result<Strategy, String> {
-    tfstl_tools::rollout_cmd::parse_strategy(s)
+    tfstl_tools::closed_loop::parse_strategy(s)
 }
 
 /// A strategy's CLI name.
 pub fn strategy_name(s: Strategy) -> String {
-    tfstl_tools::simulate::StrategyKind::Runtime(s).name()
+    tfstl_tools::closed_loop::StrategyKind::Runtime(s).name()
 }
 
 /// Checks blob bytes as `tfstl inspect` does; the error is its message.
@@ -186,10 +184,16 @@ pub type Episode = (Vec<[f32; 4]>, Vec<[f32; 2]>, f32);
 
 /// Runs `tfstl rollout`.
 pub fn rollout(a: RolloutArgs) -> Result<Episode, String> {
-    use tfstl_tools::rollout_cmd::{RolloutOptions, parse_disturbance};
+    use tfstl_tools::closed_loop::StrategyKind;
+    use tfstl_tools::rollout::{EpisodeSource, RolloutOptions, parse_disturbance};
     let o = RolloutOptions {
         weights: a.weights,
-        x0: a.x0,
+        episode: EpisodeSource::Given {
+            x0: a.x0,
+            disturbance: parse_disturbance(&a.disturbance)
+                .map_err(|e| format!("disturbance: {e}"))?,
+            seed: a.seed,
+        },
         env: a
             .env
             .into_iter()
@@ -197,12 +201,10 @@ pub fn rollout(a: RolloutArgs) -> Result<Episode, String> {
             .collect(),
         image: a.image,
         task: a.task,
-        strategy: a.strategy,
-        disturbance: parse_disturbance(&a.disturbance).map_err(|e| format!("disturbance: {e}"))?,
+        strategy: StrategyKind::Runtime(a.strategy),
         steps: a.steps,
-        seed: a.seed,
     };
-    let e = tfstl_tools::rollout_cmd::rollout(&o).map_err(|e| e.0)?;
+    let e = tfstl_tools::rollout::rollout(&o).map_err(|e| e.0)?;
     Ok((e.states, e.controls, e.rho))
 }
 
@@ -239,6 +241,7 @@ pub fn simulate(a: SimulateArgs) -> Result<String, String> {
         x_cov: a.x_cov,
         threads: a.threads,
         progress: a.progress,
+        ..SimOptions::default()
     };
     let sim = tfstl_tools::simulate::simulate(&o).map_err(|e| e.0)?;
     let mut v = sim.to_json();
