@@ -205,6 +205,11 @@ def test_simulate_matches_cli_json(cli, repo):
 
     assert got["weights"] == str(repo / H32) and want["weights"] == H32
     got["weights"] = want["weights"]
+    # Each worst trial's replay command names the blob as it was given.
+    for v in got["verification"]:
+        for w in v["worst"]:
+            assert f"--weights {repo / H32} " in w["replay"]
+            w["replay"] = w["replay"].replace(str(repo / H32), H32)
     assert strip(got) == strip(want)
     assert got["trials"] == 3 and len(got["results"]) == 3
 
